@@ -1,0 +1,39 @@
+# Origami orthosis: phone photos or a scan -> ellipse stack -> Yoshimura
+# crease pattern -> multi-material 3MF.  This file only validates the config
+# and includes one rule file per stage; see pipeline/rules/*.smk.
+import json
+import sys
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "configs/config.yaml"
+
+
+from pipeline.config import validate_config
+from pipeline.errors import InputError
+
+try:
+    validate_config(config, source="config")
+except InputError as exc:
+    sys.stderr.write(f"error: {exc}\n")
+    sys.exit(2)
+
+CASE = config["case"]
+FINAL_OUTPUTS = []
+
+
+include: "pipeline/rules/common.smk"
+include: "pipeline/rules/reconstruction.smk"
+include: "pipeline/rules/ellipses.smk"
+include: "pipeline/rules/design.smk"
+include: "pipeline/rules/sweep.smk"
+include: "pipeline/rules/fabrication.smk"
+
+
+rule all:
+    input:
+        FINAL_OUTPUTS,
+    default_target: True

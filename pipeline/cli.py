@@ -1,0 +1,89 @@
+"""`orthosis` command line: run any stage by hand, outside Snakemake.
+
+Each stage lives in its own module, which exposes
+
+    add_arguments(parser: argparse.ArgumentParser) -> None
+    run(args: argparse.Namespace) -> None
+
+and is registered in :data:`STAGES`.  Snakemake rules call the same commands,
+so a stage run by hand and a stage run by the workflow are the same code.
+Bad input raises :class:`pipeline.errors.InputError`; it is printed as one
+line ``error: ...`` and the command exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import logging
+import sys
+
+from pipeline import __version__
+from pipeline.errors import InputError
+from pipeline.log import configure
+
+# subcommand -> (module, one-line help).  Modules are imported lazily so that
+# `orthosis --help` stays fast and a stage's heavy imports load only when used.
+STAGES: dict[str, tuple[str, str]] = {}
+
+
+def register(name: str, module: str, help_text: str) -> None:
+    STAGES[name] = (module, help_text)
+
+
+register("synthetic-arm", "reconstruction.synthetic.cli", "generate the bundled synthetic arm dataset")
+register("check-config", "pipeline.config", "validate a config file and print it with defaults filled in")
+register("reconstruct", "reconstruction.cli_reconstruct", "photos or a scan -> metric point cloud in the board frame")
+register("crop", "reconstruction.cli_crop", "clean the cloud and crop base, fingers and thumb")
+register("ellipses", "reconstruction.cli_ellipses", "fit the ellipse stack E to the cropped cloud")
+register("design", "design.cli", "optimise a Yoshimura crease pattern around chosen ellipses")
+register("sweep-shard", "design.sweep_cli", "evaluate one shard of the design-space grid")
+register("sweep-gather", "design.sweep_cli_gather", "gather sweep shards, filter and select a design")
+register("fabricate", "fabrication.cli", "embody the crease pattern and write the multi-material 3MF")
+register("board", "reconstruction.board_print", "write the config's ChArUco board at 1:1 scale for printing")
+
+
+def _available() -> dict[str, tuple[str, str]]:
+    """Stages whose module is present in this checkout."""
+    out = {}
+    for name, (module, help_text) in STAGES.items():
+        if importlib.util.find_spec(module.rsplit(".", 1)[0]) is None:
+            continue
+        try:
+            spec = importlib.util.find_spec(module)
+        except ModuleNotFoundError:
+            spec = None
+        if spec is not None:
+            out[name] = (module, help_text)
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="orthosis", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"orthosis {__version__}")
+    parser.add_argument("--log", default=None, help="also append log records to this file")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
+    for name, (module, help_text) in _available().items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+        p.set_defaults(_module=mod)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    configure(args.log, logging.DEBUG if args.verbose else logging.INFO)
+    try:
+        args._module.run(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""Load and validate a case configuration.
+
+The schema (``pipeline/schemas/config.schema.yaml``) fixes names, types and
+defaults; :func:`validate_config` checks it with ``snakemake.utils.validate``
+(which also fills in defaults) and then the rules a schema cannot express
+(folders that must exist, non-zero plane normals, ...).  Every failure is one
+:class:`~pipeline.errors.InputError` line naming the key, e.g.
+
+    configs/bad.yaml: crop.planes[0].normal: [0, 0, 0] is a zero vector; expected a non-zero direction
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from pipeline.errors import InputError
+
+SCHEMA_PATH = Path(__file__).parent / "schemas" / "config.schema.yaml"
+PLANE_NORMAL_MIN_NORM = 1e-9  # below this a plane normal has no direction
+
+
+def _key_path(path) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(top level)"
+
+
+def _schema_error_line(error) -> str:
+    """One line for a jsonschema error: key path, offending value, what is accepted."""
+    key = _key_path(error.absolute_path)
+    if error.validator == "additionalProperties":
+        allowed = sorted(error.schema.get("properties", {}))
+        extra = sorted(set(error.instance) - set(allowed))
+        return f"{key}: unknown key {', '.join(map(repr, extra))}; accepted keys: {', '.join(allowed)}"
+    if error.validator == "required":
+        return f"{key}: {error.message}"
+    if error.validator == "enum":
+        return f"{key}: {error.instance!r} is not accepted; expected one of {error.validator_value}"
+    if error.validator == "type":
+        want = error.validator_value
+        return f"{key}: {error.instance!r} has the wrong type; expected {want}"
+    if error.validator == "pattern" and key == "board.dictionary":
+        return f"{key}: {error.instance!r} is not an OpenCV predefined dictionary; expected e.g. DICT_5X5_100, DICT_6X6_250, DICT_APRILTAG_36h11"
+    return f"{key}: {error.message}"
+
+
+def _check_schema(config: dict) -> None:
+    import jsonschema
+
+    schema = yaml.safe_load(SCHEMA_PATH.read_text())
+    validator = jsonschema.Draft202012Validator(schema)
+    error = jsonschema.exceptions.best_match(validator.iter_errors(config))
+    if error is not None:
+        raise InputError(_schema_error_line(error))
+
+
+def _check_semantics(config: dict, base_dir: Path) -> None:
+    """Rules beyond the schema; paths are relative to ``base_dir``."""
+    inp = config["input"]
+    photos, scan = inp.get("photos"), inp.get("scan")
+    if (photos is None) == (scan is None):
+        raise InputError("input: give exactly one of input.photos (a folder of photos) or input.scan (a PLY/OBJ/STL file)")
+    if photos is not None:
+        folder = base_dir / photos
+        if not folder.is_dir():
+            raise InputError(f"input.photos: folder {photos!r} does not exist; expected a folder of JPEG/PNG photos")
+    if scan is not None:
+        path = base_dir / scan
+        if not path.is_file():
+            raise InputError(f"input.scan: file {scan!r} does not exist; expected a PLY, OBJ or STL file")
+        if path.suffix.lower() not in {".ply", ".obj", ".stl"}:
+            raise InputError(f"input.scan: {scan!r} has suffix {path.suffix!r}; expected .ply, .obj or .stl")
+    board = config["board"]
+    if board["marker_mm"] >= board["square_mm"]:
+        raise InputError(f"board.marker_mm: {board['marker_mm']} must be smaller than board.square_mm ({board['square_mm']})")
+    names = set()
+    for k, plane in enumerate(config["crop"]["planes"]):
+        norm = sum(v * v for v in plane["normal"]) ** 0.5
+        if norm < PLANE_NORMAL_MIN_NORM:
+            raise InputError(f"crop.planes[{k}].normal: {plane['normal']} is a zero vector; expected a non-zero direction")
+        if plane["name"] in names:
+            raise InputError(f"crop.planes[{k}].name: {plane['name']!r} is used twice; plane names must be unique")
+        names.add(plane["name"])
+    ell = config["ellipses"]
+    if ell["from_mm"] > ell["to_mm"]:
+        raise InputError(f"ellipses.from_mm: {ell['from_mm']} is above ellipses.to_mm ({ell['to_mm']}); expected from_mm <= to_mm")
+
+
+def validate_config(config: dict, source: str = "config", base_dir: str | Path = ".") -> dict:
+    """Validate ``config`` in place (filling defaults) and return it.
+
+    source: the file name used in messages.  Raises InputError with one line.
+    """
+    from snakemake.utils import validate
+
+    if not isinstance(config, dict):
+        raise InputError(f"{source}: expected a YAML mapping of config keys, got {type(config).__name__}")
+    try:
+        _check_schema(config)
+        validate(config, str(SCHEMA_PATH), set_default=True)
+        _check_semantics(config, Path(base_dir))
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}") from None
+    return config
+
+
+def load_config(path: str | Path, base_dir: str | Path = ".") -> dict:
+    """Read a YAML config file and validate it (see :func:`validate_config`)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: config file not found")
+    try:
+        config = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise InputError(f"{path}: not valid YAML{where}") from None
+    return validate_config(config, str(path), base_dir)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("configfile", nargs="?", default="configs/config.yaml")
+
+
+def run(args: argparse.Namespace) -> None:
+    print(json.dumps(load_config(args.configfile), indent=2))

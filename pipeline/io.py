@@ -1,0 +1,136 @@
+"""Atomic file output and small readers/writers shared by all stages.
+
+Outputs are written to a temporary name in the destination folder and renamed
+into place only when complete, so a failed run never leaves a partial file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; rename it onto ``path`` on success.
+
+    The temporary name keeps the final suffix (so libraries that pick a format
+    from the extension still work).  On any exception the temporary file is
+    removed and ``path`` is left untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    suffix = path.suffix if suffix is None else suffix
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{suffix}", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+        raise
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_json(path: str | os.PathLike, data: Any, indent: int = 2) -> None:
+    """Write ``data`` as JSON atomically (NumPy arrays and scalars allowed)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=indent, default=_json_default, sort_keys=False) + "\n")
+
+
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write a text file atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """Read a JSON file; a missing or malformed file raises InputError naming it."""
+    from pipeline.errors import InputError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: file not found")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+
+
+def write_points_ply(path: str | os.PathLike, points_mm: np.ndarray, colors: np.ndarray | None = None,
+                     normals: np.ndarray | None = None) -> None:
+    """Write a binary little-endian PLY point cloud atomically.
+
+    points_mm: (N, 3) float, millimetres.  colors: (N, 3) uint8 or float in [0, 1].
+    normals: (N, 3) float.  Written by hand-free NumPy record arrays so the output
+    is byte-identical for identical input.
+    """
+    points_mm = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if normals is not None:
+        fields += [("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4")]
+    if colors is not None:
+        fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    rec = np.empty(len(points_mm), dtype=fields)
+    rec["x"], rec["y"], rec["z"] = points_mm.T
+    if normals is not None:
+        n = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        rec["nx"], rec["ny"], rec["nz"] = n.T
+    if colors is not None:
+        c = np.asarray(colors)
+        if c.dtype != np.uint8:
+            c = np.clip(np.round(c * 255.0), 0, 255).astype(np.uint8)
+        rec["red"], rec["green"], rec["blue"] = c.reshape(-1, 3).T
+    header = ["ply", "format binary_little_endian 1.0", f"element vertex {len(rec)}"]
+    names = {"<f4": "float", "u1": "uchar"}
+    header += [f"property {names[t]} {n}" for n, t in fields]
+    header += ["end_header"]
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(("\n".join(header) + "\n").encode("ascii"))
+            fh.write(rec.tobytes())
+
+
+def read_points_ply(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Read a PLY point cloud (any PLY Open3D reads) → {"points": (N,3) mm, "colors"?: (N,3) uint8}.
+
+    Raises InputError naming the file when it is missing, unreadable or empty.
+    """
+    import open3d as o3d
+
+    from pipeline.errors import InputError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: file not found")
+    cloud = o3d.io.read_point_cloud(str(path))
+    points = np.asarray(cloud.points, dtype=np.float64)
+    if len(points) == 0:
+        raise InputError(f"{path}: no points could be read (expected a PLY point cloud)")
+    out = {"points": points}
+    if cloud.has_colors():
+        out["colors"] = np.clip(np.round(np.asarray(cloud.colors) * 255), 0, 255).astype(np.uint8)
+    if cloud.has_normals():
+        out["normals"] = np.asarray(cloud.normals, dtype=np.float64)
+    return out

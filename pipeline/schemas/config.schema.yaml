@@ -1,0 +1,174 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: origami orthosis case configuration
+description: >
+  One case of the scan-to-print workflow.  Lengths are millimetres in the world
+  frame (origin at the centre of the ChArUco chessboard, z out of the board).
+type: object
+additionalProperties: false
+required: [case, input, board]
+properties:
+  case:
+    type: string
+    pattern: "^[A-Za-z0-9_.-]+$"
+    description: name of the case; outputs go to results/{case}/ and logs to logs/{case}/
+  input:
+    type: object
+    additionalProperties: false
+    properties:
+      photos:
+        type: [string, "null"]
+        default: null
+        description: folder of JPEG/PNG photos of the arm on the board
+      scan:
+        type: [string, "null"]
+        default: null
+        description: a PLY/OBJ/STL point cloud or mesh used instead of photos
+      scan_units:
+        enum: [mm, m]
+        default: mm
+      align:
+        enum: [keep, auto]
+        default: keep
+        description: keep the scan's frame as world frame, or auto-align its long axis to +z
+      focal_length_px:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+        description: focal length prior in pixels; null reads it from EXIF
+      max_image_size_px:
+        type: integer
+        minimum: 256
+        default: 1024
+        description: longest image side used for reconstruction (larger photos are downscaled)
+  board:
+    type: object
+    additionalProperties: false
+    required: [dictionary, squares_x, squares_y, square_mm, marker_mm]
+    properties:
+      dictionary:
+        type: string
+        pattern: "^DICT_(4X4|5X5|6X6|7X7)_(50|100|250|1000)$|^DICT_ARUCO_ORIGINAL$|^DICT_APRILTAG_(16h5|25h9|36h10|36h11)$"
+        description: an OpenCV predefined ArUco dictionary name
+      squares_x: {type: integer, minimum: 2, description: chessboard columns}
+      squares_y: {type: integer, minimum: 2, description: chessboard rows}
+      square_mm: {type: number, exclusiveMinimum: 0}
+      marker_mm: {type: number, exclusiveMinimum: 0}
+  reconstruction:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      matcher:
+        enum: [auto, exhaustive, sequential]
+        default: auto
+        description: auto = exhaustive up to 60 images, sequential beyond
+      dense:
+        enum: [auto, cpu, cuda]
+        default: auto
+        description: auto = pycolmap PatchMatch when CUDA is present, else the CPU multi-view stereo
+      max_board_residual_mm:
+        type: number
+        exclusiveMinimum: 0
+        default: 2.0
+        description: RMS residual of the board alignment above which the run stops
+      min_board_images:
+        type: integer
+        minimum: 3
+        default: 3
+  crop:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      base_mm:
+        type: number
+        default: 30
+        description: removes everything below z = base_mm
+      planes:
+        type: array
+        maxItems: 3
+        default: []
+        items:
+          type: object
+          additionalProperties: false
+          required: [name, point_mm, normal]
+          properties:
+            name: {type: string}
+            point_mm: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+            normal: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+  ellipses:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      from_mm: {type: number, default: 30}
+      to_mm: {type: number, default: 250}
+      step_mm: {type: number, exclusiveMinimum: 0, default: 5}
+      band_mm: {type: number, exclusiveMinimum: 0, default: 2}
+      enclose:
+        type: boolean
+        default: false
+        description: weight points outside the ellipse more so it envelopes the cloud (paper §5.2)
+      min_points:
+        type: integer
+        minimum: 5
+        default: 30
+        description: slices with fewer points are reported and left out of E
+  design:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      select:
+        enum: [manual, auto]
+        default: manual
+      heights_mm:
+        type: array
+        items: {type: number}
+        minItems: 2
+        default: [30, 65, 105, 140, 190, 220, 250]
+      polygon_degree: {type: integer, minimum: 3, default: 5}
+      weights:
+        type: array
+        items: {type: number, minimum: 0}
+        minItems: 2
+        maxItems: 2
+        default: [10, 1]
+      tol_length_mm: {type: number, exclusiveMinimum: 0, default: 20}
+      tol_developability_deg: {type: number, exclusiveMinimum: 0, default: 1}
+  sweep:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      cuts:
+        type: array
+        items: {type: integer, minimum: 2}
+        minItems: 1
+        default: [5, 6, 7, 8]
+      min_gap_mm: {type: number, exclusiveMinimum: 0, default: 30}
+      polygon_degrees:
+        type: array
+        items: {type: integer, minimum: 3}
+        minItems: 1
+        default: [5, 6, 7]
+      weights:
+        type: array
+        minItems: 1
+        items: {type: array, items: {type: number, minimum: 0}, minItems: 2, maxItems: 2}
+        default: [[1, 1], [10, 1]]
+      max_mean_length_violation_mm: {type: number, minimum: 0, default: 0.5}
+      max_mean_developability_violation_deg: {type: number, minimum: 0, default: 1}
+      shards: {type: integer, minimum: 1, default: 8}
+      limit:
+        type: [integer, "null"]
+        minimum: 1
+        default: null
+        description: evaluate only the first N designs of the grid (a quick sweep for tests)
+  fabrication:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      crease_width_mm: {type: number, exclusiveMinimum: 0, default: 3}
+      thickness_mm: {type: number, exclusiveMinimum: 0, default: 3}

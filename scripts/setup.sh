@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# One-time setup on a bare Debian machine: the system libraries the wheels
+# need, then a .venv with the pinned environment (requirements.lock) and this
+# project installed in editable mode.  Safe to run again.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# open3d: libusb, GL, GOMP; VTK/pyvista off-screen rendering: EGL/OSMesa (Mesa);
+# libglib for opencv; fonts for matplotlib/vtk text.
+DEB_PACKAGES=(libusb-1.0-0 libgl1 libglx-mesa0 libgl1-mesa-dri libegl1 libegl-mesa0 libosmesa6
+              libgomp1 libglib2.0-0 libxrender1 libxext6 libx11-6 libsm6 fontconfig fonts-dejavu-core)
+missing=()
+for p in "${DEB_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing Debian packages: ${missing[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+PYTHON=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+  echo "setup: creating .venv with $($PYTHON --version)"
+  $PYTHON -m venv .venv
+fi
+.venv/bin/python -m pip install -q --upgrade "pip==26.3"
+echo "setup: installing the pinned environment (requirements.lock)"
+.venv/bin/python -m pip install -q -r requirements.lock
+.venv/bin/python -m pip install -q --no-deps -e .
+.venv/bin/python -c "import open3d, pycolmap, cv2, lib3mf, manifold3d, pyvista, trimesh, snakemake; print('setup: environment ready')"
