@@ -9,14 +9,20 @@ from snakemake.utils import min_version
 min_version("9.0")
 
 
-configfile: "configs/config.yaml"
+# The default case unless --configfile names others (which then replace it,
+# rather than being merged into it key by key).
+if not workflow.overwrite_configfiles:
+
+    configfile: "configs/config.yaml"
+
 
 
 from pipeline.config import validate_config
 from pipeline.errors import InputError
 
+CONFIG_SOURCE = ", ".join(map(str, workflow.overwrite_configfiles)) or "configs/config.yaml"
 try:
-    validate_config(config, source="config")
+    validate_config(config, source=CONFIG_SOURCE)
 except InputError as exc:
     sys.stderr.write(f"error: {exc}\n")
     sys.exit(2)

@@ -1,0 +1,88 @@
+"""Config validation: defaults, and one-line errors naming the key or path."""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from conftest import REPO, env_with_venv
+from pipeline.config import load_config, validate_config
+from pipeline.errors import InputError
+
+DEFAULT = yaml.safe_load((REPO / "configs" / "config.yaml").read_text())
+
+
+def _cfg(**changes):
+    cfg = copy.deepcopy(DEFAULT)
+    for dotted, value in changes.items():
+        node = cfg
+        *parents, leaf = dotted.split(".")
+        for p in parents:
+            node = node[p]
+        node[leaf] = value
+    return cfg
+
+
+def test_default_config_is_valid_and_gets_defaults():
+    cfg = load_config(REPO / "configs" / "config.yaml", base_dir=REPO)
+    assert cfg["reconstruction"]["matcher"] == "auto"
+    assert cfg["ellipses"]["min_points"] >= 5
+    assert cfg["crop"]["planes"][1]["name"] == "thumb"
+
+
+def test_minimal_config_fills_every_section():
+    cfg = {"case": "c", "input": {"photos": str(REPO / "configs")},
+           "board": DEFAULT["board"]}
+    validate_config(cfg, "minimal.yaml")
+    for section in ("reconstruction", "crop", "ellipses", "design", "sweep", "fabrication"):
+        assert section in cfg
+    assert cfg["design"]["heights_mm"][0] == 30
+
+
+@pytest.mark.parametrize(
+    "changes, expected",
+    [
+        ({"crop.colour": 1}, "crop: unknown key 'colour'"),
+        ({"board.squares_x": "seven"}, "board.squares_x: 'seven' has the wrong type"),
+        ({"input.photos": "data/no_such_folder"}, "input.photos: folder 'data/no_such_folder' does not exist"),
+        ({"crop.planes": [{"name": "x", "point_mm": [0, 0, 0], "normal": [0, 0, 0]}]},
+         "crop.planes[0].normal: [0, 0, 0] is a zero vector"),
+        ({"board.dictionary": "DICT_9X9_7"}, "board.dictionary: 'DICT_9X9_7' is not an OpenCV predefined dictionary"),
+        ({"input.align": "sideways"}, "input.align: 'sideways' is not accepted; expected one of ['keep', 'auto']"),
+        ({"board.marker_mm": 45}, "board.marker_mm: 45 must be smaller than board.square_mm"),
+        ({"input.scan": "arm.ply"}, "give exactly one of input.photos"),
+    ],
+)
+def test_bad_config_one_line_error(changes, expected):
+    with pytest.raises(InputError) as info:
+        validate_config(_cfg(**changes), "bad.yaml", base_dir=REPO)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("bad.yaml: ")
+    assert expected in message
+
+
+def test_snakemake_stops_before_any_job_on_bad_config(tmp_path):
+    bad = _cfg(**{"crop.planes": [{"name": "thumb", "point_mm": [0, 0, 0], "normal": [0, 0, 0]}],
+                  "case": "bad_case"})
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--configfile", str(path)],
+                          cwd=REPO, capture_output=True, text=True, env=env_with_venv())
+    assert proc.returncode != 0
+    lines = [l for l in proc.stderr.splitlines() if l.startswith("error:")]
+    assert lines == [f"error: {path}: crop.planes[0].normal: [0, 0, 0] is a zero vector; expected a non-zero direction"]
+    assert not (REPO / "results" / "bad_case").exists()
+
+
+def test_cli_check_config_bad_file_exits_2(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("case: [unclosed\n")
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "check-config", str(path)],
+                          cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"error: {path}: not valid YAML at line 2"
