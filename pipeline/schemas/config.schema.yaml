@@ -75,6 +75,30 @@ properties:
         type: integer
         minimum: 3
         default: 3
+      camera_model:
+        enum: [SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV]
+        default: SIMPLE_RADIAL
+        description: COLMAP camera model shared by the photos of one size and focal length (one phone)
+      max_num_features:
+        type: integer
+        minimum: 256
+        default: 4096
+        description: SIFT features per image (matching time grows with its square)
+      dense_max_image_size_px:
+        type: integer
+        minimum: 256
+        default: 1024
+        description: longest side of the depth maps of the dense stage
+      seed:
+        type: integer
+        minimum: 0
+        default: 0
+        description: seed of every RANSAC and of the mapper, for repeatable runs
+      num_threads:
+        type: integer
+        minimum: -1
+        default: -1
+        description: CPU threads of SfM and stereo; -1 uses all (Snakemake passes its threads)
   crop:
     type: object
     additionalProperties: false
@@ -165,6 +189,32 @@ properties:
         minimum: 1
         default: null
         description: evaluate only the first N designs of the grid (a quick sweep for tests)
+      score:
+        type: object
+        default: {}
+        description: >
+          selection score weights and scales per metric (docs/selection.md); a design's score is
+          sum of weight * metric / scale, lower is better; metrics not given keep their defaults
+        additionalProperties: false
+        properties:
+          twist_deg: {$ref: "#/$defs/score_term"}
+          spike_excess: {$ref: "#/$defs/score_term"}
+          concave_share: {$ref: "#/$defs/score_term"}
+          spacing_cv: {$ref: "#/$defs/score_term"}
+          surface_distance_mm: {$ref: "#/$defs/score_term"}
+          protrusion_share: {$ref: "#/$defs/score_term"}
+          mean_length_violation_mm: {$ref: "#/$defs/score_term"}
+          mean_developability_violation_deg: {$ref: "#/$defs/score_term"}
+      runners_up:
+        type: integer
+        minimum: 0
+        default: 4
+        description: designs after the winner listed in selected.json and pictured
+      surface_max_points:
+        type: integer
+        minimum: 100
+        default: 8000
+        description: cloud points (an even subsample) compared with each folded surface
   fabrication:
     type: object
     additionalProperties: false
@@ -172,3 +222,99 @@ properties:
     properties:
       crease_width_mm: {type: number, exclusiveMinimum: 0, default: 3}
       thickness_mm: {type: number, exclusiveMinimum: 0, default: 3}
+      printer:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: the multi-material PolyJet printer; the part is placed flat and centred on its tray
+        properties:
+          name: {type: string, minLength: 1, default: Stratasys Objet500 Connex}
+          tray_mm:
+            type: array
+            items: {type: number, exclusiveMinimum: 0}
+            minItems: 3
+            maxItems: 3
+            default: [490, 390, 200]
+            description: build volume x, y, z; a part that does not fit (even rotated) is refused
+          margin_mm: {type: number, minimum: 0, default: 5, description: kept free along the tray edges}
+      materials:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: densities and elongation at break are datasheet estimates (METHOD_NOTES section 8)
+        properties:
+          rigid:
+            type: object
+            additionalProperties: false
+            default: {}
+            description: the panels
+            properties:
+              name: {type: string, pattern: "^[A-Za-z0-9_.+-]+$", default: VeroWhitePlus}
+              density_g_cm3: {type: number, exclusiveMinimum: 0, default: 1.175}
+              display_color:
+                type: array
+                items: {type: integer, minimum: 0, maximum: 255}
+                minItems: 3
+                maxItems: 3
+                default: [240, 240, 235]
+              elongation_at_break_pct: {type: [number, "null"], exclusiveMinimum: 0, default: null}
+          compliant:
+            type: object
+            additionalProperties: false
+            default: {}
+            description: the crease network (strained joints)
+            properties:
+              name: {type: string, pattern: "^[A-Za-z0-9_.+-]+$", default: Agilus30Black}
+              density_g_cm3: {type: number, exclusiveMinimum: 0, default: 1.145}
+              display_color:
+                type: array
+                items: {type: integer, minimum: 0, maximum: 255}
+                minItems: 3
+                maxItems: 3
+                default: [45, 45, 45]
+              elongation_at_break_pct:
+                type: number
+                exclusiveMinimum: 0
+                default: 220
+                description: limits mountain folds in the fold check (Agilus30 about 220-270 %, low end)
+      closure:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: >
+          features that hold the overlap closed, through the overlap column and the column it
+          closes onto (aligned when folded); holes for Chicago screws, rivets, cable ties or a
+          laced cord (default), slots for a hook-and-loop strap, or none
+        properties:
+          kind: {enum: [holes, slots, none], default: holes}
+          hole_diameter_mm: {type: number, exclusiveMinimum: 0, default: 5}
+          slot_length_mm: {type: number, exclusiveMinimum: 0, default: 22, description: strap width + 2 mm}
+          slot_width_mm: {type: number, exclusiveMinimum: 0, default: 4}
+          per_band: {type: integer, minimum: 1, maximum: 2, default: 1, description: feature pairs per band}
+          margin_mm: {type: number, minimum: 0, default: 1.5, description: rigid material kept around a feature}
+      thumb_hole:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: cut where the thumb crosses the folded orthosis (needs a crop plane named thumb)
+        properties:
+          enabled: {type: boolean, default: true}
+          clearance_mm: {type: number, minimum: 0, default: 3, description: added to the fitted thumb radius}
+          soft_rim: {type: boolean, default: true, description: line the hole with crease material}
+          min_points: {type: integer, minimum: 3, default: 50}
+      fold_check:
+        enum: [warn, error]
+        default: warn
+        description: what a crease that cannot fold as far as the design needs causes
+      patient_label:
+        type: [string, "null"]
+        default: null
+        description: written into the 3MF and the ticket only when set (no patient data otherwise)
+      render: {type: boolean, default: true, description: write fabrication/render.png}
+$defs:
+  score_term:
+    type: object
+    additionalProperties: false
+    properties:
+      weight: {type: number, minimum: 0, description: importance of the metric (0 leaves it out)}
+      scale: {type: number, exclusiveMinimum: 0, description: the metric value that costs one point}

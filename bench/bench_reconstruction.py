@@ -1,0 +1,163 @@
+"""Benchmark: photos -> cropped cloud, wall time and accuracy against the synthetic ground truth.
+
+    .venv/bin/python bench/bench_reconstruction.py [--data data/synthetic_arm] [--out /tmp/bench_rec]
+                                                   [--config configs/config.yaml] [--views N] [--repeat 1]
+
+Targets (issue "Reconstruction"): photos -> cropped cloud in <= 180 s for 40 photos on the
+2-core CI machine, CPU only; on the arm between z = 30 and 200 mm at least 20,000 points whose
+distance to the true surface has median <= 0.5 mm and 95th percentile <= 2 mm; scale error <= 0.3 %.
+
+Accuracy is measured against ``arm_mesh.ply`` (Open3D RaycastingScene.compute_distance, exact
+point-to-triangle distance).  The scale error compares the reconstructed camera centres with
+the true ones: the scale of the similarity (Umeyama) between them, minus one.  The frame error
+is the RMS distance of the camera centres without any fit (board alignment vs. truth), in mm.
+Writes ``bench.json`` into --out and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+TARGETS = {"total_s": 180.0, "points_30_200": 20_000, "median_mm": 0.5, "p95_mm": 2.0, "scale_error_pct": 0.3}
+
+
+def surface_distance_mm(points_mm: np.ndarray, mesh_path: Path) -> np.ndarray:
+    """(N,) unsigned distance of points to the ground-truth mesh (mm)."""
+    import open3d as o3d
+
+    mesh = o3d.io.read_triangle_mesh(str(mesh_path))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    q = o3d.core.Tensor(np.asarray(points_mm, np.float32))
+    return scene.compute_distance(q).numpy().astype(np.float64)
+
+
+def camera_errors(sparse_dir: Path, ground_truth: dict) -> dict:
+    """Scale error (%) of the reconstructed vs. true camera centres and their RMS offset (mm)."""
+    import pycolmap
+
+    from reconstruction.similarity import umeyama
+
+    rec = pycolmap.Reconstruction(str(sparse_dir))
+    truth = {Path(im["name"]).name: np.asarray(im["world_from_cam"], float)[:3, 3] for im in ground_truth["images"]}
+    est, ref = [], []
+    for image_id in rec.reg_image_ids():
+        image = rec.image(image_id)
+        name = image.name[:-4] if image.name.endswith(".png") and image.name[:-4] in truth else image.name
+        if name in truth:
+            est.append(image.projection_center())
+            ref.append(truth[name])
+    est, ref = np.asarray(est), np.asarray(ref)
+    sim = umeyama(est, ref)
+    return {"cameras_compared": len(est), "scale_error_pct": 100.0 * (sim.scale - 1.0),
+            "camera_centre_rms_mm": float(np.sqrt(np.mean(np.sum((est - ref) ** 2, axis=1)))),
+            "camera_centre_rms_after_fit_mm": float(np.sqrt(np.mean(np.sum((sim.apply(est) - ref) ** 2, axis=1))))}
+
+
+def run_once(data: Path, out: Path, config: dict, views: int | None) -> dict:
+    from pipeline.io import read_points_ply
+    from pipeline.log import configure
+    from reconstruction.board import BoardSpec
+    from reconstruction.cli_crop import crop_cloud
+    from reconstruction.options import CropOptions, InputOptions, ReconstructionOptions
+    from reconstruction.reconstruct import run_reconstruction
+
+    configure(str(out / "bench.log"))
+    photos = data / "images"
+    if views is not None:
+        subset = out / "photos"
+        shutil.rmtree(subset, ignore_errors=True)
+        subset.mkdir(parents=True)
+        for p in sorted(photos.iterdir())[:views]:
+            shutil.copy(p, subset / p.name)
+        photos = subset
+    inputs = InputOptions.from_dict({**config.get("input", {}), "photos": str(photos), "scan": None})
+    options = ReconstructionOptions.from_dict(config.get("reconstruction", {}))
+    board = BoardSpec.from_dict(config["board"])
+    crop = CropOptions.from_dict(config.get("crop", {}))
+    t0 = time.perf_counter()
+    report = run_reconstruction(photos, out / "reconstruction", inputs, board, options)
+    t1 = time.perf_counter()
+    counts = crop_cloud(out / "reconstruction" / "points.ply", out / "cropped.ply", crop, out / "crop.png")
+    t2 = time.perf_counter()
+    gt = json.loads((data / "ground_truth.json").read_text())
+    pts = read_points_ply(out / "cropped.ply")["points"]
+    band = pts[(pts[:, 2] >= 30.0) & (pts[:, 2] <= 200.0)]
+    dist = surface_distance_mm(band, data / gt["files"]["mesh"])
+    all_dist = surface_distance_mm(read_points_ply(out / "reconstruction" / "points.ply")["points"],
+                                   data / gt["files"]["mesh"])
+    timings = dict(report["timings_s"])
+    timings["crop_s"] = t2 - t1
+    timings["photos_to_cropped_s"] = t2 - t0
+    return {
+        "photos": report["source"]["photos_total"],
+        "registered": report["sfm"]["images_registered"],
+        "reprojection_error_px": report["sfm"]["mean_reprojection_error_px"],
+        "board_residual_mm": report["board"]["residual_rms_mm"],
+        "board_corners": report["board"]["corners_used"], "board_images": report["board"]["images_used"],
+        "dense_points": report["points"], "cropped_points": int(len(pts)), "crop_counts": counts,
+        "points_30_200": int(len(band)),
+        "median_mm": float(np.median(dist)) if len(dist) else float("nan"),
+        "p95_mm": float(np.percentile(dist, 95)) if len(dist) else float("nan"),
+        "share_within_1mm": float(np.mean(dist <= 1.0)) if len(dist) else float("nan"),
+        "dense_arm_share_within_2mm": float(np.mean(all_dist <= 2.0)),
+        **camera_errors(out / "reconstruction" / "sparse", gt),
+        "timings_s": timings,
+    }
+
+
+def main() -> int:
+    import yaml
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(REPO / "data" / "synthetic_arm"))
+    ap.add_argument("--out", default="/tmp/bench_reconstruction")
+    ap.add_argument("--config", default=str(REPO / "configs" / "config.yaml"))
+    ap.add_argument("--views", type=int, default=None, help="use only the first N photos")
+    ap.add_argument("--repeat", type=int, default=1, help="runs (to check determinism and timing spread)")
+    args = ap.parse_args()
+    config = yaml.safe_load(Path(args.config).read_text())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for k in range(args.repeat):
+        runs.append(run_once(Path(args.data), out, config, args.views))
+        r = runs[-1]
+        t = r["timings_s"]
+        print(f"run {k + 1}: " + ", ".join(f"{name} {t[name]:.1f}s" for name in
+                                          ("photos_s", "features_s", "matching_s", "mapping_s", "board_s",
+                                           "dense_s", "crop_s") if name in t)
+              + f" | photos->cropped {t['photos_to_cropped_s']:.1f}s (target <= {TARGETS['total_s']:.0f}s)")
+        print(f"  registered {r['registered']}/{r['photos']}, reprojection {r['reprojection_error_px']:.3f}px, "
+              f"board residual {r['board_residual_mm']:.3f}mm ({r['board_corners']} corners, "
+              f"{r['board_images']} images)")
+        print(f"  points z 30..200: {r['points_30_200']} (>= {TARGETS['points_30_200']}), distance to GT median "
+              f"{r['median_mm']:.3f}mm (<= {TARGETS['median_mm']}), p95 {r['p95_mm']:.3f}mm (<= {TARGETS['p95_mm']}), "
+              f"scale error {r['scale_error_pct']:+.4f}% (|.| <= {TARGETS['scale_error_pct']}), camera centres "
+              f"{r['camera_centre_rms_mm']:.2f}mm RMS")
+    if args.repeat > 1:
+        a = np.array([[r["points_30_200"], r["median_mm"], r["scale_error_pct"]] for r in runs])
+        print(f"repeatability: points {a[:, 0].min():.0f}..{a[:, 0].max():.0f}, median "
+              f"{a[:, 1].min():.4f}..{a[:, 1].max():.4f} mm, scale {a[:, 2].min():+.5f}..{a[:, 2].max():+.5f} %")
+    r = runs[-1]
+    passed = {"total_s": r["timings_s"]["photos_to_cropped_s"] <= TARGETS["total_s"],
+              "points_30_200": r["points_30_200"] >= TARGETS["points_30_200"],
+              "median_mm": r["median_mm"] <= TARGETS["median_mm"], "p95_mm": r["p95_mm"] <= TARGETS["p95_mm"],
+              "scale_error_pct": abs(r["scale_error_pct"]) <= TARGETS["scale_error_pct"]}
+    print("targets: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in passed.items()))
+    (out / "bench.json").write_text(json.dumps({"runs": runs, "targets": TARGETS, "passed": passed}, indent=2))
+    return 0 if all(passed.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

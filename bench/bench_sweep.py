@@ -1,0 +1,131 @@
+"""Benchmark of the design-space sweep (paper Table 1: 36,876 designs).
+
+    .venv/bin/python bench/bench_sweep.py                 # 600 designs spread over the grid, projected
+    .venv/bin/python bench/bench_sweep.py --sample 2000   # a bigger sample
+    .venv/bin/python bench/bench_sweep.py --full          # the whole grid on --cores processes, timed
+
+Target: the full sweep of the bundled case in <= 10 minutes on this 2-core
+machine; the paper needed a cluster (36,876 x 34.87 s = 357 CPU-hours).  The
+sample is every k-th design of the canonical grid, so every ζ, n and w is
+represented in proportion.  The projection uses CPU time per design (robust
+on a shared machine) divided by the cores; wall time is printed too.  The
+ellipses are results/<case>/ellipses.json when it exists, else the demo
+forearm (design.ellipse_set.demo_forearm, 45 ellipses every 5 mm).
+"""
+
+from __future__ import annotations
+
+import os
+
+# One BLAS thread per process, before NumPy loads (what the sweep rules do too).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+
+PAPER_MEAN_S = 34.87          # §4.2: mean optimisation runtime
+PAPER_DESIGNS = 36876
+TARGET_S = 600.0
+
+
+def _ellipses(path: str | None):
+    from design.ellipse_set import EllipseSet, demo_forearm
+
+    if path and Path(path).is_file():
+        return EllipseSet.from_json(path), path
+    return demo_forearm(), "demo_forearm (design.ellipse_set)"
+
+
+def _worker(args):
+    ellipses_records, opts_dict, shard, shards = args
+    from design.ellipse_set import EllipseSet
+    from design.sweep import limit_blas_threads, run_shard
+    from design.sweep_grid import SweepOptions
+
+    limit_blas_threads(1)
+    t0, c0 = time.perf_counter(), time.process_time()
+    df = run_shard(EllipseSet.from_records(ellipses_records), SweepOptions.from_dict(opts_dict), shard, shards)
+    return df, time.perf_counter() - t0, time.process_time() - c0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--ellipses", default=str(REPO / "results" / "synthetic_arm" / "ellipses.json"))
+    p.add_argument("--sample", type=int, default=600, help="designs to time (spread over the grid)")
+    p.add_argument("--full", action="store_true", help="run the whole grid instead of a sample")
+    p.add_argument("--cores", type=int, default=2, help="processes for --full and for the projection")
+    p.add_argument("--options", default="{}", help="sweep options JSON (default: Table 1)")
+    p.add_argument("--out", default=None, help="write the evaluated rows to this CSV")
+    a = p.parse_args(argv)
+
+    from design.sweep import evaluate_design, limit_blas_threads, write_table
+    from design.sweep_grid import SweepGrid, SweepOptions
+
+    limit_blas_threads(1)
+    opts = SweepOptions.from_dict(json.loads(a.options))
+    ellipses, source = _ellipses(a.ellipses)
+    grid = SweepGrid(ellipses.heights_mm, opts)
+    print(f"ellipses: {source} ({len(ellipses)}: {ellipses.describe_heights()})")
+    print(f"grid: {grid.n_designs} designs, subsets per zeta {grid.counts()['subsets_per_zeta']}")
+    import pandas as pd
+
+    if a.full:
+        from multiprocessing import get_context
+
+        jobs = [(ellipses.to_records(), opts.to_dict(), i, a.cores) for i in range(a.cores)]
+        t0 = time.perf_counter()
+        with get_context("fork").Pool(a.cores) as pool:
+            parts = pool.map(_worker, jobs)
+        wall = time.perf_counter() - t0
+        df = pd.concat([x[0] for x in parts], ignore_index=True).sort_values("design_id")
+        cpu = sum(x[2] for x in parts)
+        n = len(df)
+        print(f"\nfull sweep: {n} designs on {a.cores} processes in {wall:.1f} s wall "
+              f"({wall / 60:.1f} min; CPU {cpu:.0f} s, {1e3 * cpu / n:.1f} ms a design, {n / wall:.1f} designs/s)")
+        projected = wall
+    else:
+        ids = np.unique(np.linspace(0, grid.n_designs - 1, min(a.sample, grid.n_designs)).round().astype(np.int64))
+        rows, cpu_each, wall_each = [], [], []
+        t_all = time.perf_counter()
+        for k in ids:
+            t0, c0 = time.perf_counter(), time.process_time()
+            rows.append(evaluate_design(ellipses, grid.design(int(k)), opts))
+            cpu_each.append(time.process_time() - c0)
+            wall_each.append(time.perf_counter() - t0)
+        wall = time.perf_counter() - t_all
+        df = pd.DataFrame(rows)
+        df["cpu_s"] = cpu_each
+        n = len(df)
+        cpu_mean = float(np.mean(cpu_each))
+        projected = cpu_mean * grid.n_designs / a.cores
+        print(f"\nsample: {n} designs in {wall:.1f} s wall, CPU {cpu_mean * 1e3:.1f} ms a design "
+              f"(wall {1e3 * wall / n:.1f} ms; median CPU {1e3 * np.median(cpu_each):.1f} ms, "
+              f"p95 {1e3 * np.percentile(cpu_each, 95):.1f} ms), {1 / cpu_mean:.1f} designs/s per core")
+        per = df.groupby(["zeta", "polygon_degree"])["cpu_s"].mean().unstack() * 1e3
+        print("CPU ms a design by zeta (rows) and n (columns):\n" + per.round(1).to_string())
+        print(f"projection: {grid.n_designs} designs x {cpu_mean * 1e3:.1f} ms / {a.cores} cores = "
+              f"{projected:.0f} s ({projected / 60:.1f} min)")
+    ok = df["passes_filter"].astype(bool)
+    print(f"filter: {int(ok.sum())} of {n} pass ({100 * ok.mean():.1f} %); failed optimisations: "
+          f"{int((df['error'].fillna('') != '').sum())}; mean evaluations {df['n_evaluations'].mean():.1f}")
+    paper_h = PAPER_DESIGNS * PAPER_MEAN_S / 3600
+    verdict = "meets" if projected <= TARGET_S else "misses"
+    print(f"target: full sweep <= {TARGET_S / 60:.0f} min on {a.cores} cores -> {verdict} it "
+          f"({projected / 60:.1f} min); paper: {paper_h:.0f} CPU-hours on a cluster "
+          f"({paper_h * 3600 / max(projected * a.cores, 1e-9):.0f}x our CPU time)")
+    if a.out:
+        write_table(df, a.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

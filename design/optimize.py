@@ -1,0 +1,606 @@
+"""Eq. 10: tangent angles phi_{c,i} of every ring, optimised together.
+
+The paper solves min sum_c (area(polygon_c) - area(e_c))^2 subject to
+w1 max(0, tol_L - L_{c,i}) = 0 and w2 max(0, |2 pi - sum_k alpha_{c,i,k}| - tol_F) = 0
+with MATLAB's interior point and numerical gradients (mean 34.9 s a design).
+Here the same problem is a penalised least-squares problem
+
+    r = [ (area_c - pi a_c b_c) / (pi a_c b_c)                      (ζ)       relative area excess
+          PENALTY w1 max(0, tol_L - L_{c,i})             [mm]          (ζ n)     Eq. 10c
+          PENALTY w2 max(0, |360 - sum_k alpha| - tol_F)  [deg]         (n(ζ-2))  Eq. 10d ]
+
+minimised by Levenberg-Marquardt with the analytic Jacobian, vectorised over
+all rings and vertices.  Every step keeps the polygons enveloping their
+ellipses (gaps in [GAP_MIN, pi - GAP_MARGIN], Eq. 10b as read in METHOD_NOTES §2):
+a step that would leave that set is rejected and the damping raised, so
+ordering holds at every iterate without re-parametrising phi.
+
+The initial guess is the minimum-area polygon of every ellipse (evenly spaced
+eccentric angles), each ring turned so that its vertices sit, in world polar
+angle, half a step after the ring below: the Yoshimura stagger.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from design import (GAP_MARGIN_RAD, GAP_MIN_RAD, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR, PENALTY, SIN_MIN, SOLVER_FTOL,
+                    SOLVER_GTOL, SOLVER_XTOL_RAD)
+from design import yoshimura as yo
+from pipeline.errors import InputError
+
+RAD2DEG = 180.0 / math.pi
+
+
+@dataclass(frozen=True)
+class DesignOptions:
+    """Parameters of one optimisation (config section ``design``, less the cut heights).
+
+    polygon_degree n >= 3; weights (w1, w2) >= 0 scale the length and
+    developability violations (w1 per mm, w2 per degree, so (1, 1) weighs 1 mm
+    like 1 deg); tol_length_mm: shortest allowed polygon side; tol_developability_deg:
+    allowed |360 deg - sum of sector angles|; max_evaluations_per_cut: the
+    evaluation budget is this times ζ (the paper's 300 ζ).
+    """
+
+    polygon_degree: int = 5
+    weights: tuple[float, float] = (10.0, 1.0)
+    tol_length_mm: float = 20.0
+    tol_developability_deg: float = 1.0
+    max_evaluations_per_cut: int = 300
+
+    def __post_init__(self):
+        object.__setattr__(self, "weights", tuple(self.weights) if np.ndim(self.weights) else self.weights)
+        self.validate()
+
+    def validate(self, prefix: str = "design") -> None:
+        """InputError naming the config key for any value out of range."""
+        n = self.polygon_degree
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 3:
+            raise InputError(f"{prefix}.polygon_degree: {n!r} is not accepted; expected an integer >= 3")
+        w = self.weights
+        if not isinstance(w, tuple) or len(w) != 2:
+            raise InputError(f"{prefix}.weights: {list(w) if isinstance(w, tuple) else w!r} has "
+                             f"{len(w) if isinstance(w, tuple) else 'no'} values; expected two weights [w_length, w_developability]")
+        if not all(isinstance(x, (int, float, np.number)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0 for x in w):
+            raise InputError(f"{prefix}.weights: {list(w)!r} is not accepted; expected two finite numbers >= 0")
+        for key in ("tol_length_mm", "tol_developability_deg"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v) or v <= 0:
+                raise InputError(f"{prefix}.{key}: {v!r} is not accepted; expected a number > 0")
+        m = self.max_evaluations_per_cut
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
+            raise InputError(f"{prefix}.max_evaluations_per_cut: {m!r} is not accepted; expected an integer >= 1")
+
+    @classmethod
+    def from_dict(cls, d: dict, prefix: str = "design") -> "DesignOptions":
+        """From a dict of this dataclass's keys; unknown keys raise InputError."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise InputError(f"{prefix}: unknown key {', '.join(map(repr, unknown))}; accepted keys: {', '.join(sorted(known))}")
+        return cls(**d)
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["weights"] = [float(x) for x in self.weights]
+        return out
+
+
+@dataclass
+class DesignResult:
+    """Outcome of :func:`optimize_design`.
+
+    phi_rad (ζ, n) tangent eccentric angles, increasing per ring (phi_{c,0} in [0, 2 pi));
+    vertices_mm (ζ, n, 3) polygon vertices P_{c,i}, world frame; metrics: see
+    :func:`evaluate_metrics` plus objective, converged, n_evaluations, runtime_s.
+    """
+
+    phi_rad: np.ndarray
+    vertices_mm: np.ndarray
+    metrics: dict
+    options: DesignOptions
+    heights_mm: np.ndarray
+
+
+def validate_rings(rings, prefix: str = "design") -> None:
+    """InputError for fewer than two cuts, heights not increasing, or degenerate ellipses."""
+    h = rings.heights_mm
+    if len(h) < 2:
+        raise InputError(f"{prefix}.heights_mm: {len(h)} cut(s); expected at least 2 ellipses to span a band")
+    if np.any(np.diff(h) <= 0):
+        raise InputError(f"{prefix}.heights_mm: {[float(x) for x in h]} is not strictly increasing; "
+                         "expected cut heights from bottom to top")
+    if not (np.all(np.isfinite(rings.a_mm)) and np.all(rings.a_mm > 0) and np.all(np.isfinite(rings.b_mm))
+            and np.all(rings.b_mm > 0) and np.all(np.isfinite(rings.center_mm)) and np.all(np.isfinite(rings.theta_rad))):
+        raise InputError(f"{rings.source}: an ellipse at heights {[float(x) for x in h]} has non-finite values "
+                         "or semi-axes <= 0; expected fitted ellipses")
+
+
+# -- the penalised problem --------------------------------------------------------
+class _Problem:
+    """Penalised Eq. 10 for one ring set: values, analytic first derivatives, cost.
+
+    Unknowns x = phi.ravel() (N = ζ n,) rad, vertex u = c n + i.  Quantities:
+    relative area excess r_A (ζ,), sides L (N,) mm, developability error
+    d = 360 - sum alpha (n(ζ-2),) deg.  Cost
+
+        f = 1/2 |r_A|^2 + 1/2 wL^2 sum max(0, tol_L - L)^2 + 1/2 wD^2 sum max(0, |d| - tol_F)^2,
+
+    wL = penalty w1, wD = penalty w2.  Arrays are kept per coordinate (x, y
+    separately) because NumPy's per-call overhead, not arithmetic, dominates at
+    these sizes (N <= 56).
+    """
+
+    def __init__(self, rings, opts: DesignOptions, penalty: float = PENALTY):
+        self.zeta, self.n = zeta, n = len(rings), int(opts.polygon_degree)
+        self.N = N = zeta * n
+        topo = yo.topology(zeta, n)
+        rep = lambda v: np.repeat(np.asarray(v, dtype=np.float64), n)  # noqa: E731
+        self.a, self.b = rep(rings.a_mm), rep(rings.b_mm)
+        self.ct, self.st = rep(np.cos(rings.theta_rad)), rep(np.sin(rings.theta_rad))
+        self.cx, self.cy = rep(rings.center_mm[:, 0]), rep(rings.center_mm[:, 1])
+        cz = rep(rings.center_mm[:, 2])
+        self.vid = vid = np.arange(N)
+        self.nxt = (vid // n) * n + (vid % n + 1) % n          # P_{c,i+1}
+        self.prv = (vid // n) * n + (vid % n - 1) % n          # P_{c,i-1}
+        self.nn = self.nxt[self.nxt]
+        self.wrap = np.where(vid % n == n - 1, 2.0 * np.pi, 0.0)  # gap n-1 closes through 2 pi
+        self.ring_of = vid // n
+        self.wL = penalty * float(opts.weights[0])
+        self.wD = penalty * float(opts.weights[1])
+        self.tol_len = float(opts.tol_length_mm)
+        self.tol_dev = float(opts.tol_developability_deg)
+        # Corners (face, k) at inner vertices: their angles sum to the 2 pi of
+        # Eq. 10d.  v = corner vertex, p, q = the face's other two vertices.
+        faces = topo.faces
+        v, p, q = faces.ravel(), np.roll(faces, -1, axis=1).ravel(), np.roll(faces, -2, axis=1).ravel()
+        inner_row = np.full(N, -1)
+        inner_row[topo.inner] = np.arange(len(topo.inner))
+        keep = inner_row[v] >= 0
+        self.cv, self.cp, self.cq = v[keep], p[keep], q[keep]
+        self.crow = inner_row[self.cv]
+        self.n_inner = len(topo.inner)
+        self.e1z, self.e2z = cz[self.cp] - cz[self.cv], cz[self.cq] - cz[self.cv]   # rings are planar
+        # Jacobian column of each of a corner angle's 6 phi-derivatives: vertex u
+        # depends on phi_u ("self") and phi_nxt(u) ("next").
+        cols = np.stack([self.cv, self.nxt[self.cv], self.cp, self.nxt[self.cp], self.cq, self.nxt[self.cq]], axis=1)
+        self.cflat = (self.crow[:, None] * N + cols).ravel()
+        coords = np.stack([2 * self.cv, 2 * self.cv + 1, 2 * self.cp, 2 * self.cp + 1, 2 * self.cq, 2 * self.cq + 1], 1)
+        self.gp_flat = coords.ravel()                                             # (corner, 6) -> 2N
+        self.hp_flat = (coords[:, :, None] * (2 * N) + coords[:, None, :]).ravel()  # (corner, 6, 6) -> 2N x 2N
+        self._six = np.empty((len(self.cv), 6))
+        self._last = None
+
+    def values(self, x: np.ndarray):
+        """(r_A (ζ,), L (N,) mm, d (n_inner,) deg) at x; keeps intermediates for derivatives()."""
+        h = 0.5 * (x[self.nxt] - x + self.wrap)
+        m = x + h
+        sec = 1.0 / np.cos(h)
+        th = np.tan(h)
+        cm, sm = np.cos(m), np.sin(m)
+        lx, ly = self.a * cm * sec, self.b * sm * sec                 # P' (Eq. 6)
+        px = self.ct * lx - self.st * ly + self.cx                    # P (Eq. 8)
+        py = self.st * lx + self.ct * ly + self.cy
+        r_area = th.reshape(self.zeta, self.n).sum(axis=1) * (1.0 / np.pi) - 1.0
+        ex, ey = px[self.nxt] - px, py[self.nxt] - py
+        L = np.sqrt(ex * ex + ey * ey)
+        pxv, pyv = px[self.cv], py[self.cv]
+        e1x, e1y, e2x, e2y = px[self.cp] - pxv, py[self.cp] - pyv, px[self.cq] - pxv, py[self.cq] - pyv
+        e1z, e2z = self.e1z, self.e2z
+        crx, cry, crz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+        sn = np.sqrt(crx * crx + cry * cry + crz * crz)
+        cs = e1x * e2x + e1y * e2y + e1z * e2z
+        S = np.bincount(self.crow, np.arctan2(sn, cs), minlength=self.n_inner)
+        d = (2.0 * np.pi - S) * RAD2DEG
+        self._last = (lx, ly, sm, cm, sec, th, r_area, ex, ey, L, e1x, e1y, e2x, e2y, sn, cs)
+        return r_area, L, d
+
+    def cost(self, vals) -> float:
+        r_area, L, d = vals
+        vl = np.maximum(0.0, self.tol_len - L)
+        vd = np.maximum(0.0, np.abs(d) - self.tol_dev)
+        return 0.5 * (float(r_area @ r_area) + self.wL ** 2 * float(vl @ vl) + self.wD ** 2 * float(vd @ vd))
+
+    def derivatives(self):
+        """At the last values() point: J_A (ζ, N), H_A = sum_c r_A,c hess(r_A,c) (N, N),
+        dL/dphi (N, N) mm/rad and dd/dphi (n_inner, N) deg/rad."""
+        lx, ly, sm, cm, sec, th, r_area, ex, ey, L, e1x, e1y, e2x, e2y, sn, cs = self._last
+        zeta, N = self.zeta, self.N
+        ct, st, vid, nxt, prv = self.ct, self.st, self.vid, self.nxt, self.prv
+        # dP'/dm = (-a sin m, b cos m) sec h, dP'/dh = P' tan h; phi_i: dm = dh... = (1/2, -1/2), phi_i+1: (1/2, 1/2)
+        dmx, dmy = -self.a * sm * sec, self.b * cm * sec
+        dhx, dhy = lx * th, ly * th
+        sx, sy, qx, qy = 0.5 * (dmx - dhx), 0.5 * (dmy - dhy), 0.5 * (dmx + dhx), 0.5 * (dmy + dhy)
+        dsx, dsy = ct * sx - st * sy, st * sx + ct * sy                # dP/dphi_u      (world)
+        dnx, dny = ct * qx - st * qy, st * qx + ct * qy                # dP/dphi_nxt(u) (world)
+        # area: d/dphi_{c,i} sum tan h = (sec^2 h_{i-1} - sec^2 h_i) / 2
+        sec2 = sec * sec
+        J_area = np.zeros((zeta, N))
+        J_area[self.ring_of, vid] = (0.5 / np.pi) * (sec2[prv] - sec2)
+        # The area residual stays well above 0 at the optimum (a polygon is
+        # larger than its ellipse), so Gauss-Newton's J^T J alone misses the
+        # curvature that locates the minimum-area polygon: add r_A hess(r_A),
+        # PSD as tan is convex on (0, pi/2).  hess sum_i tan h_i =
+        # sum_i sec^2 h_i tan h_i / 2 d_i d_i^T with d_i = e_nxt(i) - e_i.
+        k = (0.5 / np.pi) * sec2 * th * r_area[self.ring_of]
+        H_area = np.zeros((N, N))
+        H_area[vid, vid] = k + k[prv]
+        H_area[vid, nxt] = -k
+        H_area[nxt, vid] = -k
+        # sides: L_u = |P_nxt(u) - P_u|
+        inv_L = 1.0 / np.maximum(L, SIN_MIN)
+        ux, uy = ex * inv_L, ey * inv_L
+        dL = np.zeros((N, N))
+        dL[vid, vid] = -(ux * dsx + uy * dsy)
+        dL[vid, nxt] = ux * (dsx[nxt] - dnx) + uy * (dsy[nxt] - dny)
+        dL[vid, self.nn] = ux * dnx[nxt] + uy * dny[nxt]
+        # corner angle alpha = atan2(|e1 x e2|, e1.e2), e1 = p - v, e2 = q - v:
+        # d alpha/dp = -(u2 - cos u1) / (l1 sin), d alpha/dq = -(u1 - cos u2) / (l2 sin)
+        e1z, e2z = self.e1z, self.e2z
+        l1s = e1x * e1x + e1y * e1y + e1z * e1z
+        l2s = e2x * e2x + e2y * e2y + e2z * e2z
+        inv_sn = 1.0 / np.maximum(sn, SIN_MIN)
+        # -(u2 - cos u1) / (l1 sin) = -(e2 - (e1.e2 / l1^2) e1) / |e1 x e2|, and symmetrically
+        c1, c2 = cs / l1s, cs / l2s
+        gpx, gpy = -(e2x - c1 * e1x) * inv_sn, -(e2y - c1 * e1y) * inv_sn
+        gqx, gqy = -(e1x - c2 * e2x) * inv_sn, -(e1y - c2 * e2y) * inv_sn
+        gvx, gvy = -gpx - gqx, -gpy - gqy
+        cv, cp, cq = self.cv, self.cp, self.cq
+        six = self._six
+        six[:, 0] = gvx * dsx[cv] + gvy * dsy[cv]
+        six[:, 1] = gvx * dnx[cv] + gvy * dny[cv]
+        six[:, 2] = gpx * dsx[cp] + gpy * dsy[cp]
+        six[:, 3] = gpx * dnx[cp] + gpy * dny[cp]
+        six[:, 4] = gqx * dsx[cq] + gqy * dsy[cq]
+        six[:, 5] = gqx * dnx[cq] + gqy * dny[cq]
+        dS = np.bincount(self.cflat, six.ravel(), minlength=self.n_inner * N).reshape(self.n_inner, N)
+        self._last_d = (dsx, dsy, dnx, dny, gpx, gpy, gqx, gqy, l1s, l2s, inv_sn, ux, uy, inv_L)
+        return J_area, H_area, dL, (-RAD2DEG) * dS
+
+    def curvature(self, w_dev: np.ndarray, w_len: np.ndarray) -> np.ndarray:
+        """sum_v w_dev[v] hess(d_v) + sum_u w_len[u] hess(L_u) (N, N), at the last derivatives() point.
+
+        The second-order part of the penalty's Hessian that Gauss-Newton drops;
+        at a solution on the constraint boundary it is the multipliers times the
+        constraint Hessians, which bends the feasible valley.  Exact: Hessians in
+        the vertex coordinates (2N,) are accumulated first, then mapped through
+        P(phi) by the chain rule (each vertex depends on two angles).
+        """
+        lx, ly, sm, cm, sec, th, r_area, ex, ey, L, e1x, e1y, e2x, e2y, sn, cs = self._last
+        dsx, dsy, dnx, dny, gpx, gpy, gqx, gqy, l1s, l2s, inv_sn, ux, uy, inv_L = self._last_d
+        N, M = self.N, 2 * self.N
+        HP = np.zeros(M * M)
+        GP = np.zeros(M)
+        wd = (-RAD2DEG * w_dev)[self.crow]                                # d = (2 pi - S) deg
+        if np.any(wd != 0.0):
+            e1z, e2z = self.e1z, self.e2z
+            crx, cry, crz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+            inv_s = inv_sn
+            a1, a2 = cs / l1s, cs / l2s
+            e1, e2 = np.stack([e1x, e1y], 1), np.stack([e2x, e2y], 1)                # (K, 2)
+            G1, G2 = np.stack([gpx, gpy], 1), np.stack([gqx, gqy], 1)               # d alpha / d e1, d e2
+            sig1 = np.stack([e2y * crz - e2z * cry, e2z * crx - e2x * crz], 1) * inv_s[:, None]   # d|n|/d e1
+            sig2 = np.stack([cry * e1z - crz * e1y, crz * e1x - crx * e1z], 1) * inv_s[:, None]   # d|n|/d e2
+            da11 = e2 / l1s[:, None] - (2.0 * cs / (l1s * l1s))[:, None] * e1          # d a1 / d e1
+            da12 = e1 / l1s[:, None]                                                 # d a1 / d e2
+            da22 = e1 / l2s[:, None] - (2.0 * cs / (l2s * l2s))[:, None] * e2
+            da21 = e2 / l2s[:, None]
+            out = lambda u, v: u[:, :, None] * v[:, None, :]  # noqa: E731
+            I2, inv = np.eye(2)[None], inv_s[:, None, None]
+            # d/d e of G1 = (a1 e1 - e2) / |n|, G2 = (a2 e2 - e1) / |n|
+            H11 = (out(e1, da11) + a1[:, None, None] * I2 - out(G1, sig1)) * inv
+            H12 = (out(e1, da12) - I2 - out(G1, sig2)) * inv
+            H22 = (out(e2, da22) + a2[:, None, None] * I2 - out(G2, sig2)) * inv
+            H11 = 0.5 * (H11 + H11.transpose(0, 2, 1))
+            H22 = 0.5 * (H22 + H22.transpose(0, 2, 1))
+            H21 = H12.transpose(0, 2, 1)
+            # vertex blocks (v, p, q) from e1 = p - v, e2 = q - v
+            Hv = np.concatenate([
+                np.concatenate([H11 + H12 + H21 + H22, -(H11 + H21), -(H12 + H22)], 2),
+                np.concatenate([-(H11 + H12), H11, H12], 2),
+                np.concatenate([-(H21 + H22), H21, H22], 2)], 1)                      # (K, 6, 6)
+            HP += np.bincount(self.hp_flat, (Hv * wd[:, None, None]).ravel(), minlength=M * M)
+            gv = np.concatenate([-(G1 + G2), G1, G2], 1) * wd[:, None]                 # (K, 6)
+            GP += np.bincount(self.gp_flat, gv.ravel(), minlength=M)
+        keep = np.flatnonzero(w_len != 0.0)
+        if len(keep):
+            w = w_len[keep]
+            hx, hy, il = ux[keep], uy[keep], inv_L[keep]
+            He = np.stack([np.stack([1 - hx * hx, -hx * hy], 1), np.stack([-hx * hy, 1 - hy * hy], 1)], 1) * (il * w)[:, None, None]
+            Hl = np.concatenate([np.concatenate([He, -He], 2), np.concatenate([-He, He], 2)], 1)   # (k, 4, 4)
+            u, v = self.vid[keep], self.nxt[keep]
+            coords = np.stack([2 * u, 2 * u + 1, 2 * v, 2 * v + 1], 1)
+            HP += np.bincount((coords[:, :, None] * M + coords[:, None, :]).ravel(), Hl.ravel(), minlength=M * M)
+            GP += np.bincount(coords.ravel(), (np.stack([-hx, -hy, hx, hy], 1) * w[:, None]).ravel(), minlength=M)
+        # chain rule: J^T HP J + sum_u GP_u . hess_phi(P_u)
+        J = np.zeros((M, N))
+        vid, nxt = self.vid, self.nxt
+        J[2 * vid, vid], J[2 * vid, nxt] = dsx, dnx
+        J[2 * vid + 1, vid], J[2 * vid + 1, nxt] = dsy, dny
+        H = J.T @ HP.reshape(M, M) @ J
+        # hess of P' in (m, h): P_mm = -P', P_mh = (dP'/dm) tan h, P_hh = P' (tan^2 h + sec^2 h);
+        # phi_u: (dm, dh) = (1/2, -1/2), phi_nxt: (1/2, 1/2).  Contract with GP in world then rotate.
+        gx, gy = GP[0::2], GP[1::2]
+        glx, gly = self.ct * gx + self.st * gy, -self.st * gx + self.ct * gy      # GP in the ellipse frame
+        dmx, dmy = -self.a * sm * sec, self.b * cm * sec
+        t2 = th * th + sec * sec
+        pmm = -(glx * lx + gly * ly)
+        pmh = (glx * dmx + gly * dmy) * th
+        phh = (glx * lx + gly * ly) * t2
+        H[vid, vid] += 0.25 * (pmm - 2.0 * pmh + phh)
+        H[nxt, nxt] += 0.25 * (pmm + 2.0 * pmh + phh)
+        off = 0.25 * (pmm - phh)
+        H[vid, nxt] += off
+        H[nxt, vid] += off
+        return H
+
+    def gradient_parts(self, vals, ders):
+        """Cost gradient (N,) and the hinge values (length (N,), signed developability (n_inner,))."""
+        r_area, L, d = vals
+        J_area, _, dL, B = ders
+        hl = np.maximum(0.0, self.tol_len - L)
+        hd = np.maximum(0.0, d - self.tol_dev) - np.maximum(0.0, -d - self.tol_dev)
+        g = J_area.T @ r_area - self.wL ** 2 * (dL.T @ hl) + self.wD ** 2 * (B.T @ hd)
+        return g, hl, hd
+
+
+def _valid(x: np.ndarray, prob: _Problem) -> bool:
+    g = x[prob.nxt] - x + prob.wrap
+    return bool(g.min() >= GAP_MIN_RAD and g.max() <= np.pi - GAP_MARGIN_RAD)
+
+
+class _Model:
+    """Local model of the cost at x, exact in the hinges, linear in L and d:
+
+    q(s) = c0 + g0.s + 1/2 s^T H0 s + 1/2 wL^2 sum max(0, vl0 + A s)^2
+           + 1/2 wD^2 sum max(0, |d0 + B s| - tol_F)^2,
+
+    H0 = J_A^T J_A + H_A + Q, Q a quasi-Newton estimate of the constraints'
+    curvature (see _solve).  Because the hinges act on the linearised L and d,
+    a step sees the constraints it would switch on (plain Gauss-Newton on hinge
+    residuals does not, and crawls).
+    """
+
+    def __init__(self, prob: _Problem, vals, ders, Q: np.ndarray):
+        self.prob = prob
+        r_area, L, self.d0 = vals
+        J_area, H_area, dL, self.B = ders
+        self.H0 = J_area.T @ J_area + H_area + Q
+        self.g0 = J_area.T @ r_area
+        self.c0 = 0.5 * float(r_area @ r_area)
+        self.vl0, self.A = prob.tol_len - L, -dL
+        # only sides within reach can switch on: skips most of the length rows
+        self.rows_l = np.flatnonzero(self.vl0 > -0.5 * prob.tol_len)
+        self.Al, self.vl0r = self.A[self.rows_l], self.vl0[self.rows_l]
+
+    def value(self, s: np.ndarray) -> float:
+        p = self.prob
+        vl = np.maximum(0.0, self.vl0r + self.Al @ s)
+        vd = np.maximum(0.0, np.abs(self.d0 + self.B @ s) - p.tol_dev)
+        return (self.c0 + float(self.g0 @ s) + 0.5 * float(s @ (self.H0 @ s))
+                + 0.5 * p.wL ** 2 * float(vl @ vl) + 0.5 * p.wD ** 2 * float(vd @ vd))
+
+    def minimise(self, damping: float, max_inner: int = 6) -> np.ndarray:
+        """argmin_s q(s) + damping/2 |s|^2 by semi-smooth Newton on the active sets.
+
+        Each inner step solves the quadratic of the current active sets, until
+        they stop changing.  If the result does not lower q (the sets changed too
+        much), the first step, a descent direction of the convex q + damping, is
+        halved until it does.
+        """
+        p = self.prob
+        wL2, wD2, tol = p.wL ** 2, p.wD ** 2, p.tol_dev
+        Hd = self.H0 + damping * np.eye(len(self.g0))
+        s = np.zeros_like(self.g0)
+        first = None
+        prev = None
+        for _ in range(max_inner):
+            dd = self.d0 + self.B @ s
+            up, lo = dd > tol, dd < -tol
+            act_l = (self.vl0r + self.Al @ s) > 0
+            key = (up.tobytes(), lo.tobytes(), act_l.tobytes())
+            if key == prev:
+                break
+            prev = key
+            act = up | lo
+            Ba = self.B[act]
+            H = Hd + wD2 * (Ba.T @ Ba)
+            rhs = wD2 * (Ba.T @ (np.where(up[act], tol, -tol) - self.d0[act])) - self.g0
+            if act_l.any():
+                Aa = self.Al[act_l]
+                H += wL2 * (Aa.T @ Aa)
+                rhs -= wL2 * (Aa.T @ self.vl0r[act_l])
+            try:
+                s = np.linalg.solve(H, rhs)
+            except np.linalg.LinAlgError:
+                return np.zeros_like(self.g0)
+            if first is None:
+                first = s
+        q0 = self.c0 + self.value(np.zeros_like(s)) - self.c0
+        if self.value(s) + 0.5 * damping * float(s @ s) < q0:
+            return s
+        s = first
+        for _ in range(12):
+            if self.value(s) + 0.5 * damping * float(s @ s) < q0:
+                return s
+            s = 0.5 * s
+        return np.zeros_like(s)
+
+
+def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):
+    """Minimise prob's cost from x0 without leaving the envelope set.
+
+    Levenberg-Marquardt globalisation (isotropic damping, Nielsen's update) of
+    the model steps of :class:`_Model`.  The constraints' curvature (the
+    sum_j r_j hess(r_j) that Gauss-Newton drops; at the solution the multipliers
+    times the constraint Hessians, which is what bends the feasible valley) is
+    estimated by the structured secant update of Dennis, Gay & Welsch (NL2SOL),
+    kept positive semi-definite.  Returns x, cost, n_evaluations, converged.
+    """
+    N = prob.N
+    x = x0.copy()
+    vals = prob.values(x)
+    ders = prob.derivatives()
+    cost = prob.cost(vals)
+    n_eval = 1
+    grad, _, _ = prob.gradient_parts(vals, ders)
+    Q = np.zeros((N, N))
+    model = _Model(prob, vals, ders, Q)
+    lam, nu = LM_LAMBDA0 * max(1.0, float(np.abs(np.diag(model.H0)).max())), 2.0
+    converged = False
+    lam_start = lam
+    while n_eval < max_evaluations:
+        step = model.minimise(lam)
+        predicted = cost - model.value(step) if np.all(np.isfinite(step)) else -1.0
+        if predicted <= SOLVER_FTOL * cost or np.max(np.abs(step)) <= SOLVER_XTOL_RAD:
+            # no model progress: at a minimum, or the damping is too small for the
+            # model's active-set changes; the latter is settled by raising it
+            if lam >= LM_STALL_FACTOR * lam_start or predicted <= 1e-15 * cost:
+                converged = True
+                break
+            lam, nu = lam * nu, nu * 2.0
+            continue
+        if not _valid(x + step, prob):
+            lam, nu = lam * nu, nu * 2.0
+            if lam > LM_LAMBDA_MAX:
+                converged = True
+                break
+            continue
+        x_new = x + step
+        vals_new = prob.values(x_new)
+        n_eval += 1
+        cost_new = prob.cost(vals_new)
+        rho = (cost - cost_new) / predicted
+        if rho > 0:
+            reduction_small = (cost - cost_new) <= SOLVER_FTOL * cost and predicted <= 2.0 * SOLVER_FTOL * cost
+            ders_new = prob.derivatives()
+            grad_new, hl, hd = prob.gradient_parts(vals_new, ders_new)
+            # structured secant: y# = (J+ - J)^T r+ over the penalty residuals
+            y = grad_new - grad
+            y_sharp = -prob.wL ** 2 * ((ders_new[2] - ders[2]).T @ hl) + prob.wD ** 2 * ((ders_new[3] - ders[3]).T @ hd)
+            sy = float(step @ y)
+            sQs = float(step @ (Q @ step))
+            if sQs > 0:
+                Q = Q * min(1.0, abs(float(step @ y_sharp)) / sQs)
+            if sy > 1e-12 * max(1.0, cost):
+                w = y_sharp - Q @ step
+                Q = Q + (np.outer(w, y) + np.outer(y, w)) / sy - (float(w @ step) / sy ** 2) * np.outer(y, y)
+                ev, V = np.linalg.eigh(0.5 * (Q + Q.T))
+                Q = (V * np.maximum(ev, 0.0)) @ V.T
+            x, vals, ders, cost, grad = x_new, vals_new, ders_new, cost_new, grad_new
+            model = _Model(prob, vals, ders, Q)
+            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            lam_start = min(lam_start, lam)
+            if cost <= SOLVER_GTOL or reduction_small:
+                converged = True
+                break
+        else:
+            lam, nu = lam * nu, nu * 2.0
+            if lam > LM_LAMBDA_MAX:
+                converged = True
+                break
+    return x, cost, n_eval, converged
+
+
+# -- initial guess ---------------------------------------------------------------
+_PHASE_SAMPLES = 360   # 1 deg resolution of the phase search; LM refines
+
+
+def _vertex_polar(phase: np.ndarray, a_mm: float, b_mm: float, theta_rad: float, n: int) -> np.ndarray:
+    """World polar angle (..., n) rad of the vertices of evenly spaced tangent polygons with phases (...).
+
+    Vertex i lies at eccentric angle phase + (2 i + 1) pi / n (between tangents i and i+1).
+    """
+    m = np.asarray(phase)[..., None] + (2.0 * np.arange(n) + 1.0) * np.pi / n
+    return theta_rad + np.arctan2(b_mm * np.sin(m), a_mm * np.cos(m))
+
+
+def initial_guess(rings, n: int, phase0_rad: float = 0.0) -> np.ndarray:
+    """Deterministic start phi (ζ, n) rad: minimum-area polygons, Yoshimura-staggered.
+
+    Every ring gets evenly spaced eccentric angles (the minimum-area tangent
+    polygon of an ellipse is the affine image of the regular one).  Ring 0 starts
+    at phase0; ring c takes the phase (of _PHASE_SAMPLES over the full turn, so
+    the labelling is chosen too) whose vertices' world polar angles are closest
+    to ring c-1's plus half a step (pi / n): P_{c+1,i} above the middle of
+    side P_{c,i} P_{c,i+1}, as the connectivity of METHOD_NOTES §3 expects.
+    """
+    zeta = len(rings)
+    phases = np.empty(zeta)
+    phases[0] = phase0_rad
+    cand = np.linspace(0.0, 2.0 * np.pi, _PHASE_SAMPLES, endpoint=False)
+    prev = _vertex_polar(phases[0], rings.a_mm[0], rings.b_mm[0], rings.theta_rad[0], n)
+    for c in range(1, zeta):
+        ang = _vertex_polar(cand, rings.a_mm[c], rings.b_mm[c], rings.theta_rad[c], n)   # (K, n)
+        diff = np.mod(ang - (prev + np.pi / n) + np.pi, 2.0 * np.pi) - np.pi
+        k = int(np.argmin((diff * diff).sum(axis=1)))
+        phases[c] = cand[k]
+        prev = ang[k]
+    return phases[:, None] + 2.0 * np.pi * np.arange(n)[None, :] / n
+
+
+# -- metrics ------------------------------------------------------------------------
+def evaluate_metrics(phi_rad: np.ndarray, rings, opts: DesignOptions) -> dict:
+    """The paper's metrics (METHOD_NOTES §2) for tangent angles phi (ζ, n).
+
+    mean/max_length_violation_mm: max(0, tol_L - L_{c,i}) over the ζ n sides;
+    mean/max_developability_violation_deg: max(0, |360 - sum alpha| - tol_F) over the
+    n(ζ-2) inner vertices (0 when there are none); area_excess_mm2 (ζ,) per cut;
+    objective_mm4: the paper's Eq. 10a, sum_c area_excess_c^2; min_side_mm;
+    max_abs_developability_error_deg: max |360 - sum alpha|.
+    """
+    P = yo.polygon_vertices(phi_rad, rings)
+    lv = yo.length_violation_mm(P, opts.tol_length_mm)
+    excess = yo.polygon_area(phi_rad, rings.a_mm, rings.b_mm) - yo.ellipse_area(rings.a_mm, rings.b_mm)
+    if len(rings) > 2:
+        err = np.rad2deg(yo.developability_error(P))
+        dv = np.maximum(0.0, np.abs(err) - opts.tol_developability_deg)
+        dmean, dmax, emax = float(dv.mean()), float(dv.max()), float(np.abs(err).max())
+    else:
+        dmean = dmax = emax = 0.0
+    return {
+        "mean_length_violation_mm": float(lv.mean()),
+        "max_length_violation_mm": float(lv.max()),
+        "mean_developability_violation_deg": dmean,
+        "max_developability_violation_deg": dmax,
+        "area_excess_mm2": [float(x) for x in excess],
+        "objective_mm4": float(np.sum(excess ** 2)),
+        "min_side_mm": float(yo.side_lengths(P).min()),
+        "max_abs_developability_error_deg": emax,
+    }
+
+
+def optimize_design(rings, opts: DesignOptions, phi0_rad: np.ndarray | None = None) -> DesignResult:
+    """Solve Eq. 10 for the ring set ``rings`` (an EllipseSet of the ζ cuts, bottom to top).
+
+    Deterministic.  phi0_rad (ζ, n) overrides the initial guess (it must envelope).
+    Returns a DesignResult; metrics also hold objective (the least-squares cost),
+    converged, n_evaluations, runtime_s.
+    """
+    t0 = time.perf_counter()
+    opts.validate()
+    validate_rings(rings)
+    zeta, n = len(rings), int(opts.polygon_degree)
+    if phi0_rad is None:
+        phi0 = initial_guess(rings, n)
+    else:
+        phi0 = np.asarray(phi0_rad, dtype=np.float64).reshape(zeta, n)
+        if not yo.is_enveloping(phi0):
+            raise InputError("phi0_rad: the initial tangent angles do not envelope their ellipses; "
+                             "expected increasing angles with gaps below pi")
+    prob = _Problem(rings, opts)
+    x, cost, n_eval, converged = _solve(prob, phi0.ravel(), opts.max_evaluations_per_cut * zeta)
+    phi = x.reshape(zeta, n)
+    # canonical form: phi_{c,0} in [0, 2 pi) (the same polygon, only the labels' 2 pi)
+    phi = phi - 2.0 * np.pi * np.floor(phi[:, :1] / (2.0 * np.pi))
+    metrics = evaluate_metrics(phi, rings, opts)
+    metrics.update(objective=float(cost), converged=bool(converged), n_evaluations=int(n_eval),
+                   runtime_s=time.perf_counter() - t0)
+    return DesignResult(phi_rad=phi, vertices_mm=yo.polygon_vertices(phi, rings), metrics=metrics,
+                        options=opts, heights_mm=rings.heights_mm.copy())

@@ -1,0 +1,458 @@
+"""Filter the sweep (paper §4.2) and pick a design automatically (docs/selection.md).
+
+The paper filtered 36,876 designs by their mean constraint violations and then
+judged 143 by eye for twists, spikes, concave regions, uneven spacing of S and
+how well the folded shell follows the arm (§4.2, §5.1).  Each of those is a
+number here:
+
+geometry (every design, from its vertices; :func:`geometry_metrics`)
+    twist_deg          largest rigid rotation of a band away from the Yoshimura half-step
+                       stagger, beyond what the ellipses' own orientation change explains, deg
+    spike_excess       largest vertex radius over that of the regular n-gon, in the
+                       ellipse's affine-normalised frame (0 = evenly spaced tangents)
+    spike_mm           largest radial distance of a vertex outside its ellipse, mm (info)
+    sharpest_corner_deg smallest polygon interior angle, deg (info)
+    concave_share      share of zig-zag (mountain) folds bent the wrong way, i.e. locally concave
+    max_concave_deg    the largest such wrong-way bend, deg (info)
+    spacing_cv         coefficient of variation of the gaps of S
+surface (filtered designs that can still win, against the cropped cloud; :class:`SurfaceProbe`)
+    surface_distance_mm   mean distance of arm points to the folded surface, mm
+    protrusion_share      share of arm points outside the closed folded shell
+    protrusion_max_mm     deepest protrusion, mm (info)
+
+The score is a weighted sum of metric / scale (lower is better), ranked with
+ties broken by design id: deterministic for identical inputs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+
+from design.sweep_grid import CONCAVE_TOL_DEG, SCORE_DECIMALS, SURFACE_BAND_MM, SweepOptions
+
+ORIENTATION_FLATTENING = 0.10   # 1 - b/a above which an ellipse's orientation is trusted fully;
+                                # a near-circle's theta is fitting noise, not arm rotation
+GEOMETRY_METRICS = ("twist_deg", "spike_excess", "spike_mm", "sharpest_corner_deg",
+                    "concave_share", "max_concave_deg", "spacing_cv")
+SURFACE_METRICS = ("surface_distance_mm", "protrusion_share", "protrusion_max_mm", "surface_points")
+PAPER_METRICS = ("mean_length_violation_mm", "mean_developability_violation_deg")
+
+
+def _wrap(x: np.ndarray) -> np.ndarray:
+    """Angles to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - x, 2.0 * np.pi)
+
+
+# -- geometry metrics -----------------------------------------------------------
+def geometry_metrics(vertices_mm: np.ndarray, rings) -> dict[str, float]:
+    """Twist, spikes, concavity and spacing of one design.
+
+    vertices_mm: (ζ, n, 3) polygon vertices P_{c,i}, world mm; rings: the ζ cut
+    ellipses (EllipseSet-like: heights_mm, center_mm (ζ,3), theta_rad, a_mm, b_mm).
+    """
+    P = np.asarray(vertices_mm, dtype=np.float64)
+    zeta, n = P.shape[:2]
+    C = rings.center_mm[:, None, :]                                  # (ζ,1,3)
+    ct, st = np.cos(rings.theta_rad)[:, None], np.sin(rings.theta_rad)[:, None]
+    dx, dy = P[..., 0] - C[..., 0], P[..., 1] - C[..., 1]            # (ζ,n)
+    lx, ly = ct * dx + st * dy, -st * dx + ct * dy                   # ellipse-local coordinates
+    a, b = rings.a_mm[:, None], rings.b_mm[:, None]
+
+    # spikes: the tangent polygon is the affine image of one about the unit circle,
+    # where a vertex between tangents a gap g apart sits at radius sec(g/2) >= sec(pi/n)
+    rho = np.hypot(lx / a, ly / b)                                   # (ζ,n)
+    spike_excess = max(0.0, float(rho.max() * math.cos(math.pi / n) - 1.0))
+    # the ellipse crosses the vertex's ray at 1/rho of the vertex's distance from the centre
+    spike_mm = float((np.hypot(lx, ly) * (1.0 - 1.0 / rho)).max())
+    e_prev = np.roll(P, 1, axis=1) - P
+    e_next = np.roll(P, -1, axis=1) - P
+    cos_corner = (e_prev * e_next).sum(-1) / (np.linalg.norm(e_prev, axis=-1) * np.linalg.norm(e_next, axis=-1))
+    sharpest = float(np.degrees(np.arccos(np.clip(cos_corner, -1.0, 1.0))).min())
+
+    # twist: P_{c+1,i} is the apex over side P_{c,i} P_{c,i+1} (METHOD_NOTES §3), so an
+    # unsheared band puts it at the circular midpoint of their polar angles.  The band's
+    # rotation is the circular mean of the offsets; a rotation between 0 and the
+    # ellipses' own orientation change (trusted in proportion to their flattening) is
+    # the shell following the arm, anything beyond it is twist.
+    psi = np.arctan2(dy, dx)                                         # (ζ,n) polar angle about the ring centre
+    mid = psi + 0.5 * _wrap(np.roll(psi, -1, axis=1) - psi)
+    tau = _wrap(psi[1:] - mid[:-1])                                  # (ζ-1,n)
+    rot = np.arctan2(np.sin(tau).mean(axis=1), np.cos(tau).mean(axis=1))   # (ζ-1,)
+    ratio = np.minimum(rings.a_mm, rings.b_mm) / np.maximum(rings.a_mm, rings.b_mm)
+    trust = np.minimum(1.0, (1.0 - ratio) / ORIENTATION_FLATTENING)
+    theta = rings.theta_rad + np.where(rings.a_mm < rings.b_mm, 0.5 * np.pi, 0.0)   # major-axis direction
+    dtheta = 0.5 * _wrap(2.0 * np.diff(theta)) * np.minimum(trust[:-1], trust[1:])  # mod pi (an axis, not a vector)
+    excess = np.maximum.reduce([np.zeros_like(rot), np.minimum(0.0, dtheta) - rot, rot - np.maximum(0.0, dtheta)])
+    twist = float(np.degrees(excess.max())) if zeta > 1 else 0.0
+
+    # concavity of the zig-zag folds (mountains in a Yoshimura band)
+    concave_share, max_concave = _concavity(P)
+
+    h = np.asarray(rings.heights_mm, dtype=np.float64)
+    g = np.diff(h)
+    spacing_cv = float(g.std() / g.mean()) if len(g) > 1 and g.mean() > 0 else 0.0
+    return {"twist_deg": twist, "spike_excess": spike_excess, "spike_mm": spike_mm,
+            "sharpest_corner_deg": sharpest, "concave_share": concave_share,
+            "max_concave_deg": max_concave, "spacing_cv": spacing_cv}
+
+
+def _concavity(P: np.ndarray) -> tuple[float, float]:
+    """Share of zig-zag folds bent concave by more than CONCAVE_TOL_DEG, and the largest bend (deg).
+
+    Faces A_{c,i} = (P_{c,i}, P_{c,i+1}, P_{c+1,i}), B_{c,i} = (P_{c+1,i}, P_{c,i+1}, P_{c+1,i+1}).
+    Zig-zag edges: P_{c,i+1}P_{c+1,i} (between A_{c,i} and B_{c,i}) and P_{c,i}P_{c+1,i}
+    (between A_{c,i} and B_{c,i-1}).  An edge is concave seen from outside when the far
+    vertex of one face lies on the outer side of the other face's plane.
+    """
+    if P.shape[0] < 2:
+        return 0.0, 0.0
+    p0, p1 = P[:-1], np.roll(P[:-1], -1, axis=1)                    # P_{c,i}, P_{c,i+1}
+    q0, q1 = P[1:], np.roll(P[1:], -1, axis=1)                      # P_{c+1,i}, P_{c+1,i+1}
+    nA = np.cross(p1 - p0, q0 - p0)
+    nB = np.cross(p1 - q0, q1 - q0)
+    nA /= np.linalg.norm(nA, axis=-1, keepdims=True)
+    nB /= np.linalg.norm(nB, axis=-1, keepdims=True)
+    # orientation: outward when A's normal points away from its ring's centroid
+    out = ((p0 + p1 + q0) / 3.0 - P.mean(axis=1, keepdims=True)[:-1])
+    out[..., 2] = 0.0
+    if (nA * out).sum() < 0:
+        nA, nB = -nA, -nB
+    nB_prev = np.roll(nB, 1, axis=1)                                # B_{c,i-1}
+    q1_prev = np.roll(q0, 1, axis=1)                                # far vertex of B_{c,i-1}: P_{c+1,i-1}
+    side1 = ((q1 - p1) * nA).sum(-1)                                # > 0: B's far vertex outside A's plane
+    side2 = ((q1_prev - p0) * nA).sum(-1)
+    bend1 = np.degrees(np.arccos(np.clip((nA * nB).sum(-1), -1.0, 1.0)))
+    bend2 = np.degrees(np.arccos(np.clip((nA * nB_prev).sum(-1), -1.0, 1.0)))
+    concave = np.concatenate([np.where(side1 > 0, bend1, 0.0).ravel(), np.where(side2 > 0, bend2, 0.0).ravel()])
+    return float(np.mean(concave > CONCAVE_TOL_DEG)), float(concave.max())
+
+
+# -- surface approximation -------------------------------------------------------
+def band_sections(vertices_mm: np.ndarray, z_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cross-sections of the folded tube at heights z: (p, 2n, 2) polygons (xy mm) and band index (p,).
+
+    Between rings c and c+1 every plane z = const cuts the band's 2n zig-zag edges,
+    P_{c,i}P_{c+1,i} and P_{c,i+1}P_{c+1,i} in turn (faces A_{c,i} then B_{c,i}), so
+    the section is the 2n-gon of those crossings.  Rings are planar (z = H_c).
+    """
+    P = np.asarray(vertices_mm, dtype=np.float64)
+    zr = P[:, :, 2].mean(axis=1)                                   # (ζ,)
+    c = np.clip(np.searchsorted(zr, z_mm, side="right") - 1, 0, len(zr) - 2)   # (p,)
+    start = np.stack([P[:-1], np.roll(P[:-1], -1, axis=1)], axis=2).reshape(len(zr) - 1, -1, 3)   # (ζ-1, 2n, 3)
+    end = np.repeat(P[1:], 2, axis=1)                               # P_{c+1,i} for both edges of i
+    t = ((z_mm - zr[c]) / (zr[c + 1] - zr[c]))[:, None, None]      # (p,1,1)
+    return (start[c, :, :2] + t * (end[c, :, :2] - start[c, :, :2])), c
+
+
+def section_distance(points_xy: np.ndarray, poly_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (p,) mm of each point to its polygon's boundary and whether it is inside (p,) bool.
+
+    points_xy (p, 2); poly_xy (p, k, 2), one polygon per point; even-odd rule.
+    """
+    q = points_xy[:, None, :]
+    a, b = poly_xy, np.roll(poly_xy, -1, axis=1)
+    ab = b - a
+    L2 = (ab * ab).sum(-1)
+    u = np.clip(((q - a) * ab).sum(-1) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    d = np.sqrt((((a + u[..., None] * ab) - q) ** 2).sum(-1)).min(axis=1)
+    ya, yb, y = a[..., 1], b[..., 1], q[..., 1]
+    crosses = (ya > y) != (yb > y)                                  # half-open: zero-length edges never cross
+    x_at = a[..., 0] + (y - ya) / np.where(crosses, yb - ya, 1.0) * ab[..., 0]
+    inside = (crosses & (x_at > q[..., 0])).sum(axis=1) % 2 == 1
+    return d, inside
+
+
+class SurfaceProbe:
+    """Compares folded surfaces with the arm cloud.
+
+    points_mm: (N, 3) cropped arm cloud, world mm.  At most ``max_points`` of them
+    are used, taken at an even stride over a fixed (z, x, y) order (deterministic).
+    A point is compared with the tube's cross-section in its own plane z (the
+    paper's slices, Eq. 2): distance to the section's boundary and inside/outside.
+    Inside/outside is exact; the in-plane distance is an upper bound of the 3D
+    distance, a few per cent above it where the nearest surface lies across a
+    ring crease (the walls themselves are near vertical).  The open3d ray-casting
+    reference (:meth:`metrics_raycast`) agrees in tests; this is 2-3x faster and
+    single-threaded.
+    """
+
+    def __init__(self, points_mm: np.ndarray, max_points: int = 8000, threads: int = 1):
+        pts = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
+        order = np.lexsort((pts[:, 1], pts[:, 0], pts[:, 2]))
+        if len(order) > max_points:
+            order = order[np.linspace(0, len(order) - 1, max_points).round().astype(np.int64)]
+        self.points = pts[order]
+        self.threads = int(threads)
+
+    def _between(self, P: np.ndarray) -> np.ndarray:
+        z0, z1 = P[0, :, 2].mean() + SURFACE_BAND_MM, P[-1, :, 2].mean() - SURFACE_BAND_MM
+        return self.points[(self.points[:, 2] > z0) & (self.points[:, 2] < z1)]
+
+    @staticmethod
+    def _summary(dist: np.ndarray, outside: np.ndarray) -> dict[str, float]:
+        if len(dist) == 0:
+            return {"surface_distance_mm": math.nan, "protrusion_share": math.nan,
+                    "protrusion_max_mm": math.nan, "surface_points": 0}
+        return {"surface_distance_mm": float(dist.mean()), "protrusion_share": float(outside.mean()),
+                "protrusion_max_mm": float(dist[outside].max()) if outside.any() else 0.0,
+                "surface_points": int(len(dist))}
+
+    def metrics(self, vertices_mm: np.ndarray) -> dict[str, float]:
+        """surface_distance_mm, protrusion_share, protrusion_max_mm, surface_points of one design (ζ, n, 3)."""
+        P = np.asarray(vertices_mm, dtype=np.float64)
+        sel = self._between(P)
+        poly, _ = band_sections(P, sel[:, 2])
+        dist, inside = section_distance(sel[:, :2], poly)
+        return self._summary(dist, ~inside)
+
+    def metrics_raycast(self, vertices_mm: np.ndarray) -> dict[str, float]:
+        """The same metrics from open3d ray casting: 3D distance to the tube, occupancy of the capped shell."""
+        import open3d as o3d
+
+        from design.yoshimura import folded_mesh
+
+        P = np.asarray(vertices_mm, dtype=np.float64)
+        V, F = folded_mesh(P)
+        sel = self._between(P)
+        if len(sel) == 0:
+            return self._summary(np.zeros(0), np.zeros(0, bool))
+        q = o3d.core.Tensor(sel.astype(np.float32))
+        tube = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
+        tube.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
+        dist = tube.compute_distance(q, nthreads=self.threads).numpy().astype(np.float64)
+        # occupancy needs a closed shell: cap both end rings with fans to their centroids
+        zeta, n = P.shape[:2]
+        Vc = np.vstack([V, P[0].mean(axis=0), P[-1].mean(axis=0)])
+        i = np.arange(n)
+        bottom = np.stack([np.full(n, zeta * n), (i + 1) % n, i], axis=1)
+        top = np.stack([np.full(n, zeta * n + 1), (zeta - 1) * n + i, (zeta - 1) * n + (i + 1) % n], axis=1)
+        shell = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
+        shell.add_triangles(o3d.core.Tensor(Vc.astype(np.float32)),
+                            o3d.core.Tensor(np.vstack([F, bottom, top]).astype(np.uint32)))
+        inside = shell.compute_occupancy(q, nthreads=self.threads, nsamples=3).numpy() > 0.5
+        return self._summary(dist, ~inside)
+
+
+# -- filter ------------------------------------------------------------------------
+def filter_mask(df: pd.DataFrame, opts: SweepOptions) -> np.ndarray:
+    """(rows,) bool: the paper's filter (mean length violation, mean developability violation)."""
+    ok = df["error"].fillna("").astype(str).eq("") if "error" in df else pd.Series(True, index=df.index)
+    return (ok & (df["mean_length_violation_mm"] <= opts.max_mean_length_violation_mm)
+            & (df["mean_developability_violation_deg"] <= opts.max_mean_developability_violation_deg)).to_numpy()
+
+
+def filter_counts(df: pd.DataFrame, mask: np.ndarray, cuts) -> dict[str, Any]:
+    """Designs evaluated and passing per ζ (Fig. 8d), plus totals and failures."""
+    z = df["zeta"].to_numpy()
+    failed = (~df["error"].fillna("").astype(str).eq("")).to_numpy() if "error" in df else np.zeros(len(df), bool)
+    per = {str(c): {"evaluated": int((z == c).sum()), "passed": int(((z == c) & mask).sum()),
+                    "failed": int(((z == c) & failed).sum())} for c in cuts}
+    return {"evaluated": int(len(df)), "passed": int(mask.sum()), "failed": int(failed.sum()), "per_zeta": per}
+
+
+# -- score and selection -------------------------------------------------------------
+class Scorer:
+    """score = sum_m weight_m * metric_m / scale_m over the filtered candidates (lower is better).
+
+    Geometry and paper metrics are known for every candidate; the surface metrics
+    cost a ray cast each, so they are computed lazily (``surface(row) -> dict``)
+    and cached.  Because surface terms are >= 0, the other terms are a lower bound
+    of the score: :meth:`top` visits candidates by that bound and stops once the
+    bound exceeds the k-th best full score (exact branch and bound), so only the
+    designs that can still reach the top are ray cast.
+    """
+
+    def __init__(self, cand: pd.DataFrame, opts: SweepOptions, surface: Callable[[pd.Series], dict] | None):
+        self.cand, self.surface = cand, surface
+        self.ids = cand["design_id"].to_numpy(dtype=np.int64)
+        self.cache: dict[int, dict] = {}
+        self.dropped = [m for m, s in opts.score.items() if s["weight"] > 0 and (
+            (m in SURFACE_METRICS and surface is None) or (m not in SURFACE_METRICS and m not in cand))]
+        self.spec = {m: s for m, s in opts.score.items() if s["weight"] > 0 and m not in self.dropped}
+        self.geom_cols = [m for m in self.spec if m not in SURFACE_METRICS]
+        self.surf_cols = [m for m in self.spec if m in SURFACE_METRICS]
+        vals = {}
+        for m in self.geom_cols:
+            col = pd.to_numeric(cand[m], errors="coerce")
+            vals[m] = col.fillna(col.max()).fillna(0.0).to_numpy(dtype=np.float64)   # missing counts as the worst
+        self.geom_vals = vals
+
+    def _weights(self, perturb: tuple[str, float] | None) -> dict[str, float]:
+        w = {m: s["weight"] / s["scale"] for m, s in self.spec.items()}
+        if perturb is not None:
+            w[perturb[0]] *= perturb[1]
+        return w
+
+    def lower_bound(self, w: dict[str, float]) -> np.ndarray:
+        lb = np.zeros(len(self.cand))
+        for m in self.geom_cols:
+            lb += w[m] * self.geom_vals[m]
+        return lb
+
+    def surface_metrics(self, pos: int) -> dict:
+        if pos not in self.cache:
+            self.cache[pos] = self.surface(self.cand.iloc[pos]) if self.surface is not None else {}
+        return self.cache[pos]
+
+    def terms(self, pos: int, perturb: tuple[str, float] | None = None) -> dict[str, float]:
+        """Weighted terms of one candidate (ray casts it if needed)."""
+        w = self._weights(perturb)
+        out = {m: w[m] * float(self.geom_vals[m][pos]) for m in self.geom_cols}
+        if self.surf_cols:
+            sm = self.surface_metrics(pos)
+            out.update({m: w[m] * float(sm[m]) for m in self.surf_cols})
+        return out
+
+    def top(self, k: int, perturb: tuple[str, float] | None = None) -> list[tuple[float, int, int]]:
+        """The k best candidates as (score, design_id, position), best first; exact."""
+        w = self._weights(perturb)
+        lb = np.round(self.lower_bound(w), SCORE_DECIMALS)
+        best: list[tuple[float, int, int]] = []
+        for pos in rank(lb, self.ids):
+            if len(best) >= k and lb[pos] > best[-1][0]:
+                break             # every later candidate scores at least lb > the k-th best
+            score = round(sum(self.terms(int(pos), perturb).values()), SCORE_DECIMALS)
+            best.append((score, int(self.ids[pos]), int(pos)))
+            best.sort()
+            del best[k:]
+        return best
+
+
+def rank(score: np.ndarray, design_id: np.ndarray) -> np.ndarray:
+    """Order (rows,) best first: score rounded to SCORE_DECIMALS, then design id (canonical order)."""
+    return np.lexsort((np.asarray(design_id), np.round(np.asarray(score, dtype=np.float64), SCORE_DECIMALS)))
+
+
+def _stability(scorer: Scorer, winner_id: int) -> dict[str, Any]:
+    """How often the winner stays first when one score weight is halved or doubled."""
+    kept, total, changes = 0, 0, []
+    for metric in scorer.spec:
+        for factor in (0.5, 2.0):
+            first = scorer.top(1, (metric, factor))[0][1]
+            total += 1
+            kept += first == winner_id
+            if first != winner_id:
+                changes.append(f"{metric} x{factor:g} -> design {first}")
+    return {"perturbations": total, "winner_kept": kept, "changes": changes}
+
+
+def _design_record(row: pd.Series, surface: dict, terms: dict | None, score: float | None,
+                   rank_no: int | None) -> dict[str, Any]:
+    metrics = {}
+    for c in RECORD_METRICS:
+        v = surface.get(c, row.get(c, np.nan))
+        if isinstance(v, (bool, np.bool_)):
+            metrics[c] = bool(v)
+        elif pd.isna(v):
+            metrics[c] = None
+        elif c in ("n_evaluations", "surface_points"):
+            metrics[c] = int(v)
+        elif c == "converged":
+            metrics[c] = bool(v)
+        else:
+            metrics[c] = float(v)
+    rec = {"design_id": int(row["design_id"]), "zeta": int(row["zeta"]),
+           "heights_mm": [float(x) for x in str(row["heights_mm"]).split(";")],
+           "polygon_degree": int(row["polygon_degree"]),
+           "weights": [float(row["w_length"]), float(row["w_developability"])],
+           "metrics": metrics}
+    if score is not None:
+        rec.update(score=float(score), rank=int(rank_no),
+                   score_terms={k: round(float(v), SCORE_DECIMALS) for k, v in terms.items()})
+    return rec
+
+
+RECORD_METRICS = (("mean_length_violation_mm", "max_length_violation_mm", "mean_developability_violation_deg",
+                   "max_developability_violation_deg", "min_side_mm", "area_excess_mm2", "objective_mm4",
+                   "converged", "n_evaluations", "runtime_s") + GEOMETRY_METRICS + SURFACE_METRICS)
+_UNITS = {"twist_deg": "°", "surface_distance_mm": " mm", "mean_length_violation_mm": " mm",
+          "mean_developability_violation_deg": "°"}
+
+
+def _label(rec: dict) -> str:
+    w = rec["weights"]
+    return (f"design {rec['design_id']} (ζ = {rec['zeta']}, n = {rec['polygon_degree']}, "
+            f"S = {{{', '.join(f'{h:g}' for h in rec['heights_mm'])}}} mm, w = ({w[0]:g}, {w[1]:g}))")
+
+
+def explain(winner: dict, runners: list[dict], counts: dict, opts: SweepOptions, stability: dict,
+            dropped: list[str]) -> str:
+    """Plain-language reasons for the choice (selected.json 'explanation')."""
+    per = ", ".join(f"ζ = {z}: {c['passed']}" for z, c in counts["per_zeta"].items())
+    parts = [f"{counts['passed']} of {counts['evaluated']} evaluated designs pass the paper's filter "
+             f"(mean length violation <= {opts.max_mean_length_violation_mm:g} mm, mean developability violation "
+             f"<= {opts.max_mean_developability_violation_deg:g}°; {per})."]
+    terms = winner["score_terms"]
+    made = "; ".join(f"{m} {winner['metrics'][m]:.3g}{_UNITS.get(m, '')} -> {terms[m]:.3f}" for m in terms)
+    parts.append(f"The winner is {_label(winner)} with the lowest score, {winner['score']:.3f} "
+                 f"(weight x metric / scale: {made}).")
+    if runners:
+        r = runners[0]
+        diffs = {m: r["score_terms"][m] - terms[m] for m in terms}
+        gain = max(sorted(diffs), key=lambda m: diffs[m])
+        loss = min(sorted(diffs), key=lambda m: diffs[m])
+        text = (f"The runner-up, {_label(r)}, scores {r['score']:.3f} (margin {r['score'] - winner['score']:.3f}); "
+                f"the winner is better most on {gain} ({winner['metrics'][gain]:.3g} vs {r['metrics'][gain]:.3g})")
+        if diffs[loss] < 0:
+            text += f" and worse most on {loss} ({winner['metrics'][loss]:.3g} vs {r['metrics'][loss]:.3g})"
+        parts.append(text + ".")
+    else:
+        parts.append("No other design passed the filter.")
+    parts.append(f"The winner stays first in {stability['winner_kept']} of {stability['perturbations']} "
+                 "re-rankings with one score weight halved or doubled.")
+    if dropped:
+        parts.append(f"Not scored (no values): {', '.join(dropped)}.")
+    return " ".join(parts)
+
+
+def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
+           surface: Callable[[pd.Series], dict] | None = None) -> tuple[dict[str, Any], pd.DataFrame]:
+    """Filter, score and pick; returns (selected.json dict, df with the selection columns).
+
+    df: one row per evaluated design (paper and geometry metrics).  surface(row)
+    -> the SURFACE_METRICS of a row (None: not scored).  Added columns:
+    passes_filter; score_lower_bound (filtered rows: the non-surface terms);
+    score (rows whose surface metrics were needed); rank (1.. for the winner and
+    runners-up); the surface metrics where computed.
+    """
+    df = df.copy()
+    mask = filter_mask(df, opts)
+    df["passes_filter"] = mask
+    counts = filter_counts(df, mask, opts.cuts)
+    counts["grid"] = grid_counts
+    for c in SURFACE_METRICS + ("score_lower_bound", "score"):
+        df[c] = np.nan
+    df["rank"] = pd.array([pd.NA] * len(df), dtype="Int64")
+    out: dict[str, Any] = {"winner": None, "runners_up": [], "explanation": "", "counts": counts,
+                           "filter": {"max_mean_length_violation_mm": opts.max_mean_length_violation_mm,
+                                      "max_mean_developability_violation_deg": opts.max_mean_developability_violation_deg},
+                           "score": {"formula": "sum over metrics of weight * value / scale; lower is better; "
+                                                "ties broken by design id (docs/selection.md)",
+                                     "metrics": opts.score}}
+    cand = df[mask]
+    if cand.empty:
+        out["explanation"] = (f"No design of {counts['evaluated']} passes the filter (mean length violation <= "
+                              f"{opts.max_mean_length_violation_mm:g} mm, mean developability violation <= "
+                              f"{opts.max_mean_developability_violation_deg:g}°); nothing selected.")
+        return out, df
+    scorer = Scorer(cand, opts, surface)
+    top = scorer.top(1 + opts.runners_up)
+    stability = _stability(scorer, top[0][1])
+    df.loc[cand.index, "score_lower_bound"] = np.round(scorer.lower_bound(scorer._weights(None)), SCORE_DECIMALS)
+    for pos, sm in scorer.cache.items():
+        idx = cand.index[pos]
+        for c, v in sm.items():
+            df.at[idx, c] = v
+        df.at[idx, "score"] = round(sum(scorer.terms(pos).values()), SCORE_DECIMALS)
+    recs = []
+    for k, (score, _, pos) in enumerate(top):
+        df.at[cand.index[pos], "rank"] = k + 1
+        recs.append(_design_record(cand.iloc[pos], scorer.surface_metrics(pos), scorer.terms(pos), score, k + 1))
+    counts["surface_evaluated"] = len(scorer.cache)
+    out.update(winner=recs[0], runners_up=recs[1:], stability=stability, dropped_metrics=scorer.dropped,
+               explanation=explain(recs[0], recs[1:], counts, opts, stability, scorer.dropped))
+    return out, df

@@ -1,0 +1,201 @@
+"""Evaluate one shard of the design-space grid in one process (no per-design start-up).
+
+Every design is optimised with :func:`design.optimize.optimize_design` (the
+same call the design stage makes, so a winner re-optimised there is the same
+design) and described by the paper's metrics and the geometry metrics of
+:mod:`design.select`.  Vertices are kept only for designs that pass the filter:
+the gather needs them for the surface metrics and pictures, and 36,876 sets of
+vertices would make the table a hundred times larger.
+
+Shard CSV columns (one row per design, sorted by design_id): see SHARD_COLUMNS.
+heights_mm and vertices_mm are ';'-joined numbers (vertices: ζ*n*3 values,
+row-major (c, i, xyz), rounded to VERTEX_DECIMALS); error is empty on success.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from design.select import GEOMETRY_METRICS, geometry_metrics
+from design.sweep_grid import DesignSpec, SweepGrid, SweepOptions
+from pipeline.log import get_logger, progress
+
+log = get_logger("sweep")
+
+VERTEX_DECIMALS = 6   # 1 nm: far below any metric's resolution, keeps the CSV compact
+PAPER_COLUMNS = ("mean_length_violation_mm", "max_length_violation_mm", "mean_developability_violation_deg",
+                 "max_developability_violation_deg", "min_side_mm", "area_excess_mm2", "objective_mm4",
+                 "objective", "converged", "n_evaluations", "runtime_s")
+SHARD_COLUMNS = (("design_id", "zeta", "heights_mm", "polygon_degree", "w_length", "w_developability")
+                 + PAPER_COLUMNS + ("passes_filter",) + GEOMETRY_METRICS + ("error", "vertices_mm"))
+
+
+def design_options(spec: DesignSpec, opts: SweepOptions):
+    """The DesignOptions of one grid point (the sweep's tolerances and extra optimiser keys)."""
+    from design.optimize import DesignOptions
+
+    return DesignOptions.from_dict({**opts.design, "polygon_degree": spec.polygon_degree,
+                                    "weights": tuple(spec.weights), "tol_length_mm": opts.tol_length_mm,
+                                    "tol_developability_deg": opts.tol_developability_deg}, prefix="sweep.design")
+
+
+def format_numbers(values: np.ndarray, decimals: int | None = None) -> str:
+    """';'-joined shortest round-trip numbers (optionally rounded first)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    if decimals is not None:
+        v = np.round(v, decimals) + 0.0          # + 0.0 turns -0.0 into 0.0
+    return ";".join(repr(float(x)) for x in v)
+
+
+def parse_numbers(text: str) -> np.ndarray:
+    """Inverse of :func:`format_numbers` ((k,) float64; empty for '' or NaN)."""
+    if not isinstance(text, str) or not text:
+        return np.zeros(0)
+    return np.array([float(x) for x in text.split(";")], dtype=np.float64)
+
+
+def evaluate_design(ellipses, spec: DesignSpec, opts: SweepOptions) -> dict:
+    """One row of the shard table for grid point ``spec`` (never raises for a failed optimisation)."""
+    from design.optimize import optimize_design
+
+    row = {"design_id": spec.design_id, "zeta": spec.zeta, "heights_mm": format_numbers(spec.heights_mm),
+           "polygon_degree": spec.polygon_degree, "w_length": spec.weights[0], "w_developability": spec.weights[1]}
+    t0 = time.perf_counter()
+    rings = ellipses.take(list(spec.subset_idx))
+    try:
+        res = optimize_design(rings, design_options(spec, opts))
+    except Exception as exc:  # noqa: BLE001 - one failed design must not lose the shard's other results
+        log.warning("design %d (%s): %s: %s", spec.design_id, row["heights_mm"], type(exc).__name__, exc)
+        row.update({c: math.nan for c in PAPER_COLUMNS + GEOMETRY_METRICS})
+        row.update(runtime_s=time.perf_counter() - t0, passes_filter=False, vertices_mm="",
+                   error=f"{type(exc).__name__}: {exc}".replace("\n", " "))
+        return row
+    m = res.metrics
+    row.update({c: m.get(c, math.nan) for c in PAPER_COLUMNS})
+    row["area_excess_mm2"] = float(np.sum(m.get("area_excess_mm2", math.nan)))
+    row.update(geometry_metrics(res.vertices_mm, rings))
+    passes = (m["mean_length_violation_mm"] <= opts.max_mean_length_violation_mm
+              and m["mean_developability_violation_deg"] <= opts.max_mean_developability_violation_deg)
+    row.update(passes_filter=bool(passes), error="",
+               vertices_mm=format_numbers(res.vertices_mm, VERTEX_DECIMALS) if passes else "")
+    return row
+
+
+def run_shard(ellipses, opts: SweepOptions, shard: int, shards: int | None = None,
+              ids: np.ndarray | None = None) -> pd.DataFrame:
+    """Evaluate shard ``shard`` of ``shards`` (or the given design ids) -> table (SHARD_COLUMNS)."""
+    grid = SweepGrid(ellipses.heights_mm, opts)
+    ids = grid.shard_ids(shard, shards) if ids is None else np.asarray(ids, dtype=np.int64)
+    log.info("shard %d/%d: %d of %d designs (grid of %d on %d ellipses)", shard, shards or opts.shards,
+             len(ids), grid.n_evaluated, grid.n_designs, len(ellipses))
+    t0 = time.perf_counter()
+    rows = [evaluate_design(ellipses, grid.design(int(k)), opts)
+            for k in progress(ids, len(ids), f"shard {shard}", log, every_s=10.0)]
+    df = pd.DataFrame(rows, columns=list(SHARD_COLUMNS))
+    dt = time.perf_counter() - t0
+    log.info("shard %d: %d designs in %.1f s (%.1f ms each), %d pass the filter, %d failed",
+             shard, len(df), dt, 1e3 * dt / max(len(df), 1), int(df["passes_filter"].sum()),
+             int((df["error"] != "").sum()))
+    return df
+
+
+def write_table(df: pd.DataFrame, path: str | Path) -> None:
+    """Write a sweep table as CSV atomically (shortest round-trip floats)."""
+    from pipeline.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        df.to_csv(tmp, index=False)
+
+
+def read_table(path: str | Path) -> pd.DataFrame:
+    """Read a sweep table; string columns stay strings ('' for empty)."""
+    from pipeline.errors import InputError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: file not found; expected a sweep shard CSV")
+    try:
+        df = pd.read_csv(path, dtype={"heights_mm": str, "vertices_mm": str, "error": str}, keep_default_na=False,
+                         na_values={c: ["", "nan", "NaN"] for c in SHARD_COLUMNS if c not in
+                                    ("heights_mm", "vertices_mm", "error")})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not a readable CSV ({exc})") from None
+    missing = [c for c in SHARD_COLUMNS if c not in df.columns]
+    if missing:
+        raise InputError(f"{path}: lacks column(s) {', '.join(missing)}; expected a table written by sweep-shard")
+    for c in ("converged", "passes_filter"):
+        df[c] = df[c].map({True: True, False: False, "True": True, "False": False}).astype("boolean")
+    return df
+
+
+def gather_tables(paths: list[str | Path], grid: SweepGrid) -> pd.DataFrame:
+    """Concatenate shard tables and check they are exactly the evaluated grid.
+
+    Each design id 0..n_evaluated-1 must appear once, with the heights, n and w the
+    grid gives it (a shard left over from another config or ellipse stack fails here).
+    """
+    from pipeline.errors import InputError
+
+    parts = []
+    for p in paths:
+        t = read_table(p)
+        t["_shard_file"] = str(p)
+        parts.append(t)
+    df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(SHARD_COLUMNS))
+    ids = df["design_id"].to_numpy(dtype=np.int64)
+    uniq, count = np.unique(ids, return_counts=True)
+    dup = uniq[count > 1]
+    if len(dup):
+        raise InputError(f"sweep shards: design id(s) {dup[:5].tolist()} appear in more than one shard; "
+                         "expected each design once (rerun the shards with one --shards value)")
+    missing = np.setdiff1d(np.arange(grid.n_evaluated), ids)
+    extra = ids[(ids < 0) | (ids >= grid.n_evaluated)]
+    if len(missing) or len(extra):
+        raise InputError(f"sweep shards: {len(missing)} design id(s) missing (first {missing[:5].tolist()}), "
+                         f"{len(extra)} outside the grid of {grid.n_evaluated}; expected all shards of this config")
+    df = df.sort_values("design_id", kind="stable").reset_index(drop=True)
+    for k in np.linspace(0, len(df) - 1, min(len(df), 64)).astype(int):   # spot checks cost nothing
+        spec, row = grid.design(int(df.at[k, "design_id"])), df.iloc[k]
+        if (format_numbers(spec.heights_mm) != row["heights_mm"] or spec.polygon_degree != int(row["polygon_degree"])
+                or tuple(spec.weights) != (float(row["w_length"]), float(row["w_developability"]))):
+            raise InputError(f"{row['_shard_file']}: design {spec.design_id} is S={row['heights_mm']}, "
+                             f"n={row['polygon_degree']} but this grid has S={format_numbers(spec.heights_mm)}, "
+                             f"n={spec.polygon_degree}; expected shards of the same ellipses and sweep options")
+    return df.drop(columns="_shard_file")
+
+
+def limit_blas_threads(n: int = 1) -> list[str]:
+    """Limit the OpenBLAS libraries loaded in this process to ``n`` threads; returns their names.
+
+    A shard is a one-core job, and the optimiser's small dense solves
+    (N <= 56 unknowns) run many times slower when OpenBLAS spreads each one over
+    threads that compete with the other shards.  OPENBLAS_NUM_THREADS only
+    works before NumPy loads, which the `orthosis` command has done by the time
+    a stage runs, hence the library call (Linux; a no-op elsewhere).
+    """
+    import ctypes
+
+    done = []
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({line.split()[-1] for line in fh if "openblas" in line.rsplit("/", 1)[-1].lower()})
+    except OSError:
+        return done
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for sym in ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+                    "openblas_set_num_threads64_", "openblas_set_num_threads"):
+            fn = getattr(lib, sym, None)
+            if fn is not None:
+                fn(ctypes.c_int(int(n)))
+                done.append(Path(path).name)
+                break
+    return done

@@ -1,0 +1,276 @@
+"""The design-space grid of the paper's Table 1: subsets, canonical order, shards.
+
+A design is (S, n, w): a subset S of E's heights (the cuts), a polygon degree n
+and a weight pair w.  Table 1: zeta = |S| in {5, 6, 7, 8}; S contains the first
+and the last ellipse of E and consecutive heights of S are at least
+``min_gap_mm`` apart; n in {5, 6, 7}; w in {(1, 1), (10, 1)}.  With E every
+5 mm from 30 to 250 mm this gives 6,146 subsets and 36,876 designs, the
+paper's count (METHOD_NOTES §4).
+
+Canonical order (design id k = 0, 1, ...): by zeta ascending, then subset
+lexicographically (by index into E, i.e. by height), then n ascending, then w
+in config order.  Shard i of N holds the designs with k mod N == i: the grid
+is sorted by zeta, so contiguous blocks would give one shard all the cheap
+8-cut designs and another the 6-cut bulk; striding interleaves them.
+
+Sweep-wide tolerances live here, in one place (the optimiser's own live in
+:mod:`design`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import InputError
+
+# -- tolerances of the sweep (one place) -------------------------------------
+GAP_TOL_MM = 1e-6          # a gap of 29.9999999 mm between float heights counts as 30 mm
+SCORE_DECIMALS = 9         # scores are rounded to this before ranking, so ties are exact
+                           # and broken by design id rather than by float noise
+CONCAVE_TOL_DEG = 1.0      # a mountain (zig-zag) fold bent the other way by more than this is concave
+SURFACE_BAND_MM = 0.0      # cloud points within [H_first + band, H_last - band] are compared
+                           # with the folded surface (it has no caps beyond its end rings)
+
+
+def _score_defaults() -> dict[str, dict[str, float]]:
+    # weight: importance; scale: the metric value that costs one point (docs/selection.md).
+    # Scales are about the interquartile range of each metric over a 300-design sample
+    # of the Table 1 sweep of the demo forearm, rounded; twist is held tighter, since a
+    # band turned by a fraction of the half-step pi/n already shears its faces visibly.
+    # The paper's violations are already bounded by the filter: weight 0 by default.
+    return {
+        "twist_deg": {"weight": 1.0, "scale": 10.0},
+        "spike_excess": {"weight": 1.0, "scale": 0.15},
+        "concave_share": {"weight": 1.0, "scale": 0.05},
+        "spacing_cv": {"weight": 1.0, "scale": 0.2},
+        "surface_distance_mm": {"weight": 1.0, "scale": 1.0},
+        "protrusion_share": {"weight": 1.0, "scale": 0.05},
+        "mean_length_violation_mm": {"weight": 0.0, "scale": 0.5},
+        "mean_developability_violation_deg": {"weight": 0.0, "scale": 1.0},
+    }
+
+
+SCORE_METRICS: tuple[str, ...] = tuple(_score_defaults())
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """The config's ``sweep`` section plus the design tolerances (one JSON object).
+
+    Lengths mm, angles deg.  ``score`` maps a metric (a designs.csv column) to
+    ``{"weight": w >= 0, "scale": s > 0}``; the score of a design is
+    sum_m w_m * metric_m / s_m (lower is better; docs/selection.md).
+    """
+
+    cuts: tuple[int, ...] = (5, 6, 7, 8)
+    min_gap_mm: float = 30.0
+    polygon_degrees: tuple[int, ...] = (5, 6, 7)
+    weights: tuple[tuple[float, float], ...] = ((1.0, 1.0), (10.0, 1.0))
+    shards: int = 8
+    limit: int | None = None
+    max_mean_length_violation_mm: float = 0.5
+    max_mean_developability_violation_deg: float = 1.0
+    tol_length_mm: float = 20.0
+    tol_developability_deg: float = 1.0
+    score: dict[str, dict[str, float]] = field(default_factory=_score_defaults)
+    runners_up: int = 4
+    surface_max_points: int = 8000
+    design: dict[str, Any] = field(default_factory=dict)   # extra DesignOptions keys (solver settings)
+
+    def __post_init__(self):
+        # canonical grid order whatever the construction path: zeta and n ascending,
+        # w in the order given
+        object.__setattr__(self, "cuts", tuple(sorted({int(z) for z in self.cuts})))
+        object.__setattr__(self, "polygon_degrees", tuple(sorted({int(n) for n in self.polygon_degrees})))
+        object.__setattr__(self, "weights", tuple((float(w[0]), float(w[1])) for w in self.weights))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], key: str = "sweep") -> "SweepOptions":
+        """Parse the --options JSON; unknown keys and bad values raise InputError."""
+        if not isinstance(d, dict):
+            raise InputError(f"{key}: expected a mapping of sweep options, got {type(d).__name__}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise InputError(f"{key}: unknown key(s) {', '.join(unknown)}; expected some of {', '.join(sorted(names))}")
+        kw: dict[str, Any] = {}
+        try:
+            if "cuts" in d:
+                kw["cuts"] = tuple(sorted({int(z) for z in d["cuts"]}))
+            if "polygon_degrees" in d:
+                kw["polygon_degrees"] = tuple(sorted({int(n) for n in d["polygon_degrees"]}))
+            if "weights" in d:
+                kw["weights"] = tuple((float(w[0]), float(w[1])) for w in d["weights"] if len(w) == 2)
+                if len(kw["weights"]) != len(d["weights"]):
+                    raise ValueError("each weight must be a pair [w_length, w_developability]")
+            for name in ("min_gap_mm", "max_mean_length_violation_mm", "max_mean_developability_violation_deg",
+                         "tol_length_mm", "tol_developability_deg"):
+                if name in d:
+                    kw[name] = float(d[name])
+            for name in ("shards", "runners_up", "surface_max_points"):
+                if name in d:
+                    kw[name] = int(d[name])
+            if "limit" in d:
+                kw["limit"] = None if d["limit"] is None else int(d["limit"])
+            if "score" in d:
+                kw["score"] = _parse_score(d["score"], key)
+            if "design" in d:
+                if not isinstance(d["design"], dict):
+                    raise ValueError("design must be a mapping of optimiser options")
+                kw["design"] = dict(d["design"])
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{key}: {exc}; expected the sweep section of docs/config.md") from None
+        opts = cls(**kw)
+        opts._check(key)
+        return opts
+
+    def _check(self, key: str) -> None:
+        if not self.cuts or min(self.cuts) < 2:
+            raise InputError(f"{key}.cuts: {list(self.cuts)}; expected integers >= 2")
+        if not self.polygon_degrees or min(self.polygon_degrees) < 3:
+            raise InputError(f"{key}.polygon_degrees: {list(self.polygon_degrees)}; expected integers >= 3")
+        if not self.weights or any(min(w) < 0 for w in self.weights):
+            raise InputError(f"{key}.weights: {[list(w) for w in self.weights]}; expected pairs of numbers >= 0")
+        if not self.min_gap_mm > 0:
+            raise InputError(f"{key}.min_gap_mm: {self.min_gap_mm}; expected a number > 0")
+        if self.shards < 1:
+            raise InputError(f"{key}.shards: {self.shards}; expected an integer >= 1")
+        if self.limit is not None and self.limit < 1:
+            raise InputError(f"{key}.limit: {self.limit}; expected null or an integer >= 1")
+        if self.runners_up < 0 or self.surface_max_points < 100:
+            raise InputError(f"{key}: runners_up {self.runners_up}, surface_max_points {self.surface_max_points}; "
+                             "expected runners_up >= 0 and surface_max_points >= 100")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready; ``SweepOptions.from_dict(o.to_dict()) == o``."""
+        d = dataclasses.asdict(self)
+        d["cuts"], d["polygon_degrees"] = list(self.cuts), list(self.polygon_degrees)
+        d["weights"] = [list(w) for w in self.weights]
+        return d
+
+
+def _parse_score(score: Any, key: str) -> dict[str, dict[str, float]]:
+    """Merge a (partial) ``score`` mapping into the defaults, metric by metric."""
+    if not isinstance(score, dict):
+        raise ValueError("score must map metric names to {weight, scale}")
+    out = _score_defaults()
+    for metric, spec in score.items():
+        if metric not in out:
+            raise InputError(f"{key}.score: unknown metric {metric!r}; expected some of {', '.join(SCORE_METRICS)}")
+        if not isinstance(spec, dict) or set(spec) - {"weight", "scale"}:
+            raise InputError(f"{key}.score.{metric}: {spec!r}; expected {{weight: number >= 0, scale: number > 0}}")
+        merged = {**out[metric], **{k: float(v) for k, v in spec.items()}}
+        if merged["weight"] < 0 or not merged["scale"] > 0:
+            raise InputError(f"{key}.score.{metric}: weight {merged['weight']}, scale {merged['scale']}; "
+                             "expected weight >= 0 and scale > 0")
+        out[metric] = merged
+    return out
+
+
+# -- subsets -----------------------------------------------------------------
+def enumerate_subsets(heights_mm: np.ndarray, zeta: int, min_gap_mm: float) -> np.ndarray:
+    """All subsets of E of size ``zeta`` with the first and last ellipse and gaps >= min_gap_mm.
+
+    heights_mm: (m,) increasing, mm.  Returns (count, zeta) int64 indices into
+    E, rows in lexicographic order.  Level-by-level expansion: a partial subset
+    ending at index j extends by every k with h[k] - h[j] >= gap from which the
+    last ellipse is still reachable in the remaining number of picks.
+    """
+    h = np.asarray(heights_mm, dtype=np.float64).reshape(-1)
+    m = len(h)
+    if m < 2 or zeta < 2:
+        return np.zeros((0, max(zeta, 0)), dtype=np.int64)
+    if np.any(np.diff(h) <= 0):
+        raise InputError("ellipses: heights of E are not strictly increasing; expected E sorted by height")
+    gap = min_gap_mm - GAP_TOL_MM
+    nxt = np.searchsorted(h, h + gap, side="left")          # (m,) first index a gap away (m if none)
+    last_ok = int(np.searchsorted(h, h[-1] - gap, side="right")) - 1   # last index that can jump to m-1
+    # earliest[r, k]: the smallest index reachable from k in r greedy steps (m = beyond E)
+    nxt_ext = np.append(nxt, m)
+    earliest = np.empty((zeta, m + 1), dtype=np.int64)
+    earliest[0] = np.arange(m + 1)
+    for r in range(1, zeta):
+        earliest[r] = nxt_ext[earliest[r - 1]]
+    rows = np.zeros((1, 1), dtype=np.int64)                  # every subset starts at index 0
+    for level in range(1, zeta - 1):
+        remaining = zeta - 1 - level                        # picks after this one, the last being m-1
+        # k is feasible when k + (remaining - 1) greedy steps still allows the jump to m-1
+        feasible = earliest[remaining - 1, :m] <= last_ok    # (m,)
+        cand = np.flatnonzero(feasible)                      # (q,) increasing
+        start = np.searchsorted(cand, nxt[rows[:, -1]])      # (p,) first candidate a gap away
+        sizes = len(cand) - start                            # (p,) every later candidate is too
+        total = int(sizes.sum())
+        if total == 0:
+            return np.zeros((0, zeta), dtype=np.int64)
+        # ragged ranges cand[start_p:] flattened in row order (keeps lexicographic order)
+        offs = np.arange(total) - np.repeat(np.cumsum(sizes) - sizes, sizes) + np.repeat(start, sizes)
+        rows = np.concatenate([np.repeat(rows, sizes, axis=0), cand[offs][:, None]], axis=1)
+    # final pick: the last ellipse, reachable only from rows ending at <= last_ok
+    rows = rows[rows[:, -1] <= last_ok]
+    return np.concatenate([rows, np.full((len(rows), 1), m - 1, dtype=np.int64)], axis=1)
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """One point of the grid: design id, cut indices into E and heights (mm), n, w."""
+
+    design_id: int
+    subset_idx: tuple[int, ...]
+    heights_mm: tuple[float, ...]
+    polygon_degree: int
+    weights: tuple[float, float]
+
+    @property
+    def zeta(self) -> int:
+        return len(self.subset_idx)
+
+
+class SweepGrid:
+    """The full grid in canonical order (module docstring) for one ellipse stack.
+
+    heights_mm: (m,) heights of E, mm.  ``subsets``: list of (zeta,) int64
+    index arrays, by zeta then lexicographically.  ``n_designs`` counts the
+    whole grid; ``n_evaluated`` the designs a sweep with ``limit`` runs.
+    """
+
+    def __init__(self, heights_mm: np.ndarray, options: SweepOptions):
+        self.heights_mm = np.asarray(heights_mm, dtype=np.float64).reshape(-1)
+        self.options = options
+        self.subsets: list[np.ndarray] = []
+        self.subset_counts: dict[int, int] = {}
+        for zeta in options.cuts:
+            rows = enumerate_subsets(self.heights_mm, zeta, options.min_gap_mm)
+            self.subset_counts[zeta] = len(rows)
+            self.subsets.extend(rows)
+        self.polygon_degrees = options.polygon_degrees
+        self.weights = options.weights
+        self._per_subset = len(self.polygon_degrees) * len(self.weights)
+        self.n_designs = len(self.subsets) * self._per_subset
+        self.n_evaluated = self.n_designs if options.limit is None else min(options.limit, self.n_designs)
+
+    def design(self, k: int) -> DesignSpec:
+        """Design id k (0 <= k < n_designs) -> its parameters."""
+        if not 0 <= k < self.n_designs:
+            raise IndexError(f"design id {k} outside the grid of {self.n_designs}")
+        s, rem = divmod(int(k), self._per_subset)
+        i_n, i_w = divmod(rem, len(self.weights))
+        idx = self.subsets[s]
+        return DesignSpec(int(k), tuple(int(i) for i in idx), tuple(float(x) for x in self.heights_mm[idx]),
+                          int(self.polygon_degrees[i_n]), self.weights[i_w])
+
+    def shard_ids(self, shard: int, shards: int | None = None) -> np.ndarray:
+        """Design ids (p,) of shard ``shard`` of ``shards``: k mod shards == shard, k < n_evaluated."""
+        shards = self.options.shards if shards is None else shards
+        if not (shards >= 1 and 0 <= shard < shards):
+            raise InputError(f"--shard {shard} --shards {shards}: expected 0 <= shard < shards")
+        return np.arange(shard, self.n_evaluated, shards, dtype=np.int64)
+
+    def counts(self) -> dict[str, Any]:
+        """Subsets and designs per zeta (the whole grid, not limited)."""
+        return {"subsets_per_zeta": {str(z): c for z, c in self.subset_counts.items()},
+                "designs_per_zeta": {str(z): c * self._per_subset for z, c in self.subset_counts.items()},
+                "subsets": len(self.subsets), "designs": self.n_designs, "evaluated": self.n_evaluated}

@@ -1,0 +1,261 @@
+"""Flat development of the folded design, overlap column, creases and fold angles.
+
+The folded tube (ζ rings of n vertices, design.yoshimura) is cut along the seam
+of band diagonals P_{c,0} P_{c+1,0} and laid flat; one more column of
+triangles, a copy of column 0, is appended after the last column so the two
+ends overlap when closed (paper §3.3, Fig. 6a).
+
+Flat vertex (c, j), j = 0..n+1, has index c (n+2) + j and folds onto
+P_{c, j mod n}: column n closes onto column 0, column n+1 onto column 1.
+Faces of band c, column i = 0..n (i = n is the overlap column):
+A = ((c,i), (c,i+1), (c+1,i)) and B = ((c+1,i), (c,i+1), (c+1,i+1)), counter-
+clockwise seen from +z of the flat sheet, which is the outer side of the tube
+once folded (their folded normals point away from the arm).
+
+Flat frame: x along the circumference (column order), y along the arm (ring 0
+at the bottom), millimetres; the layout is the least-squares development of
+the folded triangles' edge lengths (exact where the folded form is developable).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+
+
+@dataclass(frozen=True)
+class FlatTopology:
+    """Index arrays of the flat pattern for ζ rings and n columns (+ overlap).
+
+    faces (2 (n+1)(ζ-1), 3), face_band (F,), face_overlap (F,) bool,
+    vertex_ring (V,), vertex_column (V,) in 0..n+1, vertex_folded (V,): index of
+    the folded vertex c n + (j mod n); edges (E, 2) sorted pairs, edge_kind (E,):
+    'ring', 'diagonal'; edge_border (E,) bool (outline of the sheet).
+    """
+
+    zeta: int
+    n: int
+    faces: np.ndarray
+    face_band: np.ndarray
+    face_overlap: np.ndarray
+    vertex_ring: np.ndarray
+    vertex_column: np.ndarray
+    vertex_folded: np.ndarray
+    edges: np.ndarray
+    edge_ring: np.ndarray
+    edge_border: np.ndarray
+    edge_faces: np.ndarray   # (E, 2) adjacent faces, -1 where the edge is on the border
+
+
+@lru_cache(maxsize=64)
+def flat_topology(zeta: int, n: int) -> FlatTopology:
+    cols = n + 2
+    vid = lambda c, j: c * cols + j  # noqa: E731
+    c, i = np.meshgrid(np.arange(zeta - 1), np.arange(n + 1), indexing="ij")
+    c, i = c.ravel(), i.ravel()
+    A = np.stack([vid(c, i), vid(c, i + 1), vid(c + 1, i)], axis=1)
+    B = np.stack([vid(c + 1, i), vid(c, i + 1), vid(c + 1, i + 1)], axis=1)
+    faces = np.stack([A, B], axis=1).reshape(-1, 3)
+    face_band = np.repeat(c, 2)
+    face_overlap = np.repeat(i == n, 2)
+    vc, vj = np.divmod(np.arange(zeta * cols), cols)
+    vertex_folded = vc * n + vj % n
+    # edges with their adjacent faces
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    fidx = np.tile(np.arange(len(faces)), 3)
+    key = e[:, 0] * (zeta * cols) + e[:, 1]
+    order = np.lexsort((fidx, key))
+    key, e, fidx = key[order], e[order], fidx[order]
+    first = np.concatenate([[True], key[1:] != key[:-1]])
+    starts = np.flatnonzero(first)
+    counts = np.diff(np.append(starts, len(key)))
+    edges = e[starts]
+    edge_faces = np.full((len(edges), 2), -1)
+    edge_faces[:, 0] = fidx[starts]
+    two = counts == 2
+    edge_faces[two, 1] = fidx[starts[two] + 1]
+    edge_ring = vc[edges[:, 0]] == vc[edges[:, 1]]
+    edge_border = edge_faces[:, 1] < 0
+    for arr in (faces, face_band, face_overlap, vc, vj, vertex_folded, edges, edge_ring, edge_border, edge_faces):
+        arr.setflags(write=False)
+    return FlatTopology(zeta, n, faces, face_band, face_overlap, vc, vj, vertex_folded, edges,
+                        edge_ring, edge_border, edge_faces)
+
+
+@dataclass
+class FlatPattern:
+    """The crease pattern: flat and folded coordinates over the same vertices and edges.
+
+    flat_mm (V, 2), folded_mm (V, 3) world; faces (F, 3) CCW from +z of the flat
+    sheet; edges (E, 2); assignment (E,) 'B' | 'M' | 'V'; fold_angle_deg (E,)
+    in [-180, 180], valley positive, 0 on the border; plus the topology's labels
+    and quality numbers (max_edge_strain: max |l_flat - l_folded| / l_folded).
+    """
+
+    topology: FlatTopology
+    flat_mm: np.ndarray
+    folded_mm: np.ndarray
+    assignment: np.ndarray
+    fold_angle_deg: np.ndarray
+    max_edge_strain: float
+    mean_edge_strain: float
+    n_fold_sign_mismatch: int
+    min_flat_face_area_mm2: float
+
+    @property
+    def faces(self) -> np.ndarray:
+        return self.topology.faces
+
+    @property
+    def edges(self) -> np.ndarray:
+        return self.topology.edges
+
+
+# -- development ---------------------------------------------------------------------
+def _place_third(p: np.ndarray, q: np.ndarray, d_p: float, d_q: float) -> np.ndarray:
+    """The point at distances d_p from p and d_q from q, left of the directed line p -> q."""
+    base = q - p
+    ell = float(np.hypot(*base))
+    e = base / ell
+    x = (d_p ** 2 - d_q ** 2 + ell ** 2) / (2.0 * ell)
+    h = np.sqrt(max(d_p ** 2 - x ** 2, 0.0))
+    return p + x * e + h * np.array([-e[1], e[0]])
+
+
+def _bfs_layout(faces: np.ndarray, lengths: dict, n_vertices: int) -> np.ndarray:
+    """Triangle-by-triangle unfolding (faces in strip order), each face CCW."""
+    pos = np.full((n_vertices, 2), np.nan)
+    a, b = faces[0][0], faces[0][1]
+    pos[a] = (0.0, 0.0)
+    pos[b] = (lengths[(min(a, b), max(a, b))], 0.0)
+    known = np.zeros(n_vertices, dtype=bool)
+    known[[a, b]] = True
+    L = lambda u, v: lengths[(min(u, v), max(u, v))]  # noqa: E731
+    pending = list(range(len(faces)))
+    while pending:
+        rest = []
+        for f in pending:
+            tri = faces[f]
+            k = ~known[tri]
+            if k.sum() == 0:
+                continue
+            if k.sum() > 1:
+                rest.append(f)
+                continue
+            m = int(np.flatnonzero(k)[0])
+            w, p, q = tri[m], tri[(m + 1) % 3], tri[(m + 2) % 3]
+            # CCW (p, q, w): w lies left of p -> q
+            pos[w] = _place_third(pos[p], pos[q], L(w, p), L(w, q))
+            known[w] = True
+        if len(rest) == len(pending):
+            raise RuntimeError("flat pattern: faces not connected")  # cannot happen for the strip
+        pending = rest
+    return pos
+
+
+def _refine(pos0: np.ndarray, edges: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Least-squares development: minimise sum ((|p_i - p_j| - L_ij) / L_ij)^2 over all edges.
+
+    A pure triangle-by-triangle unfolding pushes all of the folded form's
+    residual non-developability into the last triangles placed; this spreads
+    it over every edge.  Gauge (rigid motions) is left free: 'trf' copes.
+    """
+    from scipy.optimize import least_squares
+
+    i, j = edges[:, 0], edges[:, 1]
+    n_v = len(pos0)
+    rows = np.arange(len(edges))
+
+    def residual(x):
+        p = x.reshape(n_v, 2)
+        d = p[i] - p[j]
+        return np.hypot(d[:, 0], d[:, 1]) / target - 1.0
+
+    def jacobian(x):
+        p = x.reshape(n_v, 2)
+        d = p[i] - p[j]
+        ell = np.hypot(d[:, 0], d[:, 1])
+        g = d / (ell * target)[:, None]
+        J = np.zeros((len(edges), 2 * n_v))
+        J[rows, 2 * i], J[rows, 2 * i + 1] = g[:, 0], g[:, 1]
+        J[rows, 2 * j], J[rows, 2 * j + 1] = -g[:, 0], -g[:, 1]
+        return J
+
+    sol = least_squares(residual, pos0.ravel(), jac=jacobian, method="trf", xtol=1e-12, ftol=1e-12,
+                        gtol=1e-12, max_nfev=200)
+    return sol.x.reshape(n_v, 2)
+
+
+def _orient(flat: np.ndarray, topo: FlatTopology) -> np.ndarray:
+    """Rigid motion to the contract's frame: x along the columns, ring 0 at the bottom, min at 0."""
+    left = flat[topo.vertex_column == 0].mean(axis=0)
+    right = flat[topo.vertex_column == topo.n].mean(axis=0)
+    ang = np.arctan2(*(right - left)[::-1])
+    c, s = np.cos(-ang), np.sin(-ang)
+    out = (flat - left) @ np.array([[c, s], [-s, c]])
+    return out - out.min(axis=0)
+
+
+def fold_angles(folded_mm: np.ndarray, faces: np.ndarray, edges: np.ndarray, edge_faces: np.ndarray) -> np.ndarray:
+    """Signed fold angle (E,) deg of every edge in the folded state; 0 on the border.
+
+    Magnitude: the angle between the two faces' normals (0 = flat, 180 = folded
+    flat onto itself, FOLD's "deviation from flatness").  Sign: + (valley) when
+    the surface bends towards the faces' front side (the +z side of the flat
+    sheet, outside the tube), i.e. the second face's far vertex lies in front of
+    the first face's plane; - (mountain) otherwise.
+    """
+    v = folded_mm
+    tri = v[faces]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    out = np.zeros(len(edges))
+    inner = edge_faces[:, 1] >= 0
+    f1, f2 = edge_faces[inner, 0], edge_faces[inner, 1]
+    n1, n2 = nrm[f1], nrm[f2]
+    mag = np.degrees(np.arctan2(np.linalg.norm(np.cross(n1, n2), axis=1), np.einsum("ij,ij->i", n1, n2)))
+    # far vertex of f2: the one not on the edge
+    e = edges[inner]
+    f2v = faces[f2]
+    far_mask = (f2v != e[:, :1]) & (f2v != e[:, 1:])
+    far = f2v[far_mask]
+    side = np.einsum("ij,ij->i", n1, v[far] - v[e[:, 0]])
+    out[inner] = np.where(side > 0, mag, -mag)
+    return out
+
+
+def develop(vertices_mm: np.ndarray) -> FlatPattern:
+    """Flat pattern with the overlap column for folded vertices (ζ, n, 3) mm.
+
+    Crease assignment: ring edges valley (they rest on the arm), band diagonals
+    mountain, the outline (rings 0 and ζ-1, the free seam diagonals of column 0
+    and of the overlap column's far side) border.  The diagonal between the
+    last regular column and the overlap column folds like any other (it is the
+    seam's crease once closed), so it is a mountain too.  Fold angles come from
+    the folded form's dihedral angles (FOLD: valley positive).
+    """
+    P = np.asarray(vertices_mm, dtype=np.float64)
+    zeta, n = P.shape[:2]
+    topo = flat_topology(zeta, n)
+    folded = P.reshape(-1, 3)[topo.vertex_folded]
+    ei, ej = topo.edges[:, 0], topo.edges[:, 1]
+    target = np.linalg.norm(folded[ei] - folded[ej], axis=1)
+    lengths = {(int(a), int(b)): float(t) for (a, b), t in zip(topo.edges, target)}
+    flat = _refine(_bfs_layout(topo.faces, lengths, len(folded)), topo.edges, target)
+    flat = _orient(flat, topo)
+    l_flat = np.linalg.norm(flat[ei] - flat[ej], axis=1)
+    strain = np.abs(l_flat - target) / target
+    tri = flat[topo.faces]
+    area = 0.5 * ((tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
+                  - (tri[:, 1, 1] - tri[:, 0, 1]) * (tri[:, 2, 0] - tri[:, 0, 0]))
+    assignment = np.where(topo.edge_border, "B", np.where(topo.edge_ring, "V", "M"))
+    angle = fold_angles(folded, topo.faces, topo.edges, topo.edge_faces)
+    angle[topo.edge_border] = 0.0
+    mismatch = int(np.sum(((assignment == "V") & (angle < 0)) | ((assignment == "M") & (angle > 0))))
+    return FlatPattern(topology=topo, flat_mm=flat, folded_mm=folded, assignment=assignment,
+                       fold_angle_deg=angle, max_edge_strain=float(strain.max()),
+                       mean_edge_strain=float(strain.mean()), n_fold_sign_mismatch=mismatch,
+                       min_flat_face_area_mm2=float(area.min()))

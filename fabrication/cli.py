@@ -1,0 +1,42 @@
+"""``orthosis fabricate``: crease pattern -> multi-material 3MF, STLs, print ticket and render.
+
+    orthosis fabricate --fold results/CASE/design/crease_pattern.fold \\
+        --design results/CASE/design/design.json --points results/CASE/reconstruction/points.ply \\
+        --out-dir results/CASE/fabrication --options '<JSON of config fabrication>' --crop '<JSON of config crop>'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from pipeline.errors import InputError
+
+
+def _json_arg(name: str, text: str | None) -> dict | None:
+    if text is None:
+        return None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"--{name}: not valid JSON ({exc.msg} at column {exc.colno}); expected a JSON object") from None
+    if value is not None and not isinstance(value, dict):
+        raise InputError(f"--{name}: expected a JSON object, got {type(value).__name__}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fold", required=True, help="crease pattern, FOLD 1.2 (design/crease_pattern.fold)")
+    parser.add_argument("--design", required=True, help="design.json (parameters and metrics for metadata and ticket)")
+    parser.add_argument("--points", default=None, help="uncropped cloud reconstruction/points.ply (for the thumb hole)")
+    parser.add_argument("--out-dir", required=True, help="output folder (results/CASE/fabrication)")
+    parser.add_argument("--options", default=None, help="JSON of the config's fabrication section")
+    parser.add_argument("--crop", default=None, help="JSON of the config's crop section (thumb plane, base)")
+
+
+def run(args: argparse.Namespace) -> None:
+    from fabrication.stage import FabricationOptions, run_fabrication
+
+    options = FabricationOptions.from_dict(_json_arg("options", args.options))
+    crop = _json_arg("crop", args.crop)
+    run_fabrication(args.fold, args.design, args.points, args.out_dir, options, crop=crop)

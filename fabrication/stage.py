@@ -1,0 +1,302 @@
+"""The fabrication stage: crease pattern (FOLD) -> strained-joint bodies -> 3MF, STLs, ticket, render.
+
+:func:`run_fabrication` is what ``orthosis fabricate`` and the Snakemake rule run.
+Options come from the config section ``fabrication`` (:class:`FabricationOptions`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from manifold3d import CrossSection, OpType
+
+from fabrication import boolean, check_keys, enum, number, vector
+from fabrication.closure import ClosureOptions, closure_cutouts
+from fabrication.embody import embody, offset
+from fabrication.fold_check import ACTIONS, fold_check
+from fabrication.fold_io import read_fold
+from fabrication.thumb_hole import ThumbHoleOptions, thumb_hole
+from fabrication.threemf import PrintBody, check_3mf, place_on_tray, write_3mf
+from fabrication.ticket import build_ticket, write_ticket
+from pipeline import __version__
+from pipeline.errors import InputError
+from pipeline.io import atomic_path, read_json
+from pipeline.log import get_logger
+
+log = get_logger("fabrication")
+
+# keys of design.json that may identify a patient or a local path; never copied into outputs
+PRIVATE_KEYS = {"case", "patient", "patient_id", "patient_name", "name", "subject", "input", "photos", "scan",
+                "path", "paths", "file", "files", "source", "sources"}
+
+
+@dataclass(frozen=True)
+class PrinterOptions:
+    """Config ``fabrication.printer``."""
+
+    name: str = "Stratasys Objet500 Connex"
+    tray_mm: tuple[float, float, float] = (490.0, 390.0, 200.0)   # x, y, z build volume
+    margin_mm: float = 5.0                                         # kept free along the tray edges
+
+    @classmethod
+    def from_dict(cls, d: dict | None, section: str = "fabrication.printer") -> "PrinterOptions":
+        o = cls(**check_keys(section, d, cls))
+        if not isinstance(o.name, str) or not o.name:
+            raise InputError(f"{section}.name: {o.name!r} is not accepted; expected a printer name")
+        return cls(o.name, vector(section, "tray_mm", list(o.tray_mm), 3, positive=True),
+                   number(section, "margin_mm", o.margin_mm, 0.0))
+
+
+@dataclass(frozen=True)
+class MaterialOptions:
+    """One material of ``fabrication.materials`` (rigid or compliant).  Densities and
+    elongation at break are datasheet estimates (METHOD_NOTES §8)."""
+
+    name: str
+    density_g_cm3: float
+    display_color: tuple[int, int, int]
+    elongation_at_break_pct: float | None = None
+
+    @classmethod
+    def from_dict(cls, d: dict | None, default: "MaterialOptions", section: str) -> "MaterialOptions":
+        d = check_keys(section, d, cls)
+        o = cls(**{**asdict(default), **d})
+        if not isinstance(o.name, str) or not re.fullmatch(r"[A-Za-z0-9_.+-]+", o.name):
+            raise InputError(f"{section}.name: {o.name!r} is not accepted; expected a material name of letters, digits, _ . + -")
+        color = vector(section, "display_color", list(o.display_color), 3)
+        if any(c < 0 or c > 255 or c != int(c) for c in color):
+            raise InputError(f"{section}.display_color: {list(o.display_color)} is not accepted; expected three integers 0-255")
+        eab = o.elongation_at_break_pct
+        if eab is not None:
+            eab = number(section, "elongation_at_break_pct", eab, 0, exclusive=True)
+        return cls(o.name, number(section, "density_g_cm3", o.density_g_cm3, 0, exclusive=True),
+                   tuple(int(c) for c in color), eab)
+
+
+RIGID = MaterialOptions("VeroWhitePlus", 1.175, (240, 240, 235))
+COMPLIANT = MaterialOptions("Agilus30Black", 1.145, (45, 45, 45), 220.0)
+
+
+@dataclass(frozen=True)
+class FabricationOptions:
+    """Config section ``fabrication`` (pipeline/schemas/config.schema.yaml)."""
+
+    crease_width_mm: float = 3.0
+    thickness_mm: float = 3.0
+    printer: PrinterOptions = field(default_factory=PrinterOptions)
+    materials: dict = field(default_factory=lambda: {"rigid": RIGID, "compliant": COMPLIANT})
+    closure: ClosureOptions = field(default_factory=ClosureOptions)
+    thumb_hole: ThumbHoleOptions = field(default_factory=ThumbHoleOptions)
+    fold_check: str = "warn"            # warn | error when a crease cannot fold as needed
+    patient_label: str | None = None    # written to the 3MF and ticket only when set
+    render: bool = True                 # write render.png
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "FabricationOptions":
+        s = "fabrication"
+        d = check_keys(s, d, cls)
+        mats = d.get("materials") or {}
+        if not isinstance(mats, dict) or set(mats) - {"rigid", "compliant"}:
+            raise InputError(f"{s}.materials: expected a mapping with keys rigid and compliant; got {mats!r}")
+        rigid = MaterialOptions.from_dict(mats.get("rigid"), RIGID, f"{s}.materials.rigid")
+        compliant = MaterialOptions.from_dict(mats.get("compliant"), COMPLIANT, f"{s}.materials.compliant")
+        if compliant.elongation_at_break_pct is None:
+            raise InputError(f"{s}.materials.compliant.elongation_at_break_pct: required for the fold check; expected a percentage")
+        if rigid.name == compliant.name:
+            raise InputError(f"{s}.materials: rigid and compliant are both {rigid.name!r}; expected two materials")
+        label = d.get("patient_label")
+        if label is not None and not isinstance(label, str):
+            raise InputError(f"{s}.patient_label: {label!r} is not accepted; expected a string or null")
+        return cls(number(s, "crease_width_mm", d.get("crease_width_mm", 3.0), 0, exclusive=True),
+                   number(s, "thickness_mm", d.get("thickness_mm", 3.0), 0, exclusive=True),
+                   PrinterOptions.from_dict(d.get("printer")),
+                   {"rigid": rigid, "compliant": compliant},
+                   ClosureOptions.from_dict(d.get("closure")),
+                   ThumbHoleOptions.from_dict(d.get("thumb_hole")),
+                   enum(s, "fold_check", d.get("fold_check", "warn"), ACTIONS),
+                   label or None,
+                   boolean(s, "render", d.get("render", True)))
+
+    def as_dict(self) -> dict:
+        out = asdict(self)
+        out["printer"]["tray_mm"] = list(self.printer.tray_mm)
+        return out
+
+
+def output_names(options: FabricationOptions) -> dict[str, str]:
+    """File names written into the output folder."""
+    return {"3mf": "orthosis.3mf", "ticket_json": "ticket.json", "ticket_md": "ticket.md",
+            "stl_rigid": f"panels_{options.materials['rigid'].name}.stl",
+            "stl_compliant": f"creases_{options.materials['compliant'].name}.stl", "render": "render.png"}
+
+
+def scrub(obj, dropped: list[str], where: str = ""):
+    """Copy of a JSON-like ``obj`` without PRIVATE_KEYS and without path-like strings."""
+    if isinstance(obj, dict):
+        out = {}
+        for k, v in obj.items():
+            if str(k).lower() in PRIVATE_KEYS:
+                dropped.append(f"{where}{k}")
+                continue
+            out[k] = scrub(v, dropped, f"{where}{k}.")
+        return out
+    if isinstance(obj, list):
+        return [scrub(v, dropped, where) for v in obj]
+    if isinstance(obj, str) and ("/" in obj or "\\" in obj):
+        dropped.append(where.rstrip(".") or "(value)")
+        return "(path removed)"
+    return obj
+
+
+def _read_design(path: str | Path) -> dict:
+    d = read_json(path)
+    if not isinstance(d, dict) or not isinstance(d.get("parameters"), dict) or not isinstance(d.get("metrics"), dict):
+        raise InputError(f"{path}: expected a JSON object with 'parameters' and 'metrics' objects (design.json)")
+    return d
+
+
+def _read_points(path: str | Path) -> np.ndarray:
+    """Cloud points (N, 3) world mm.  trimesh's NumPy PLY reader first (importing Open3D costs
+    seconds), pipeline.io.read_points_ply (Open3D, any PLY) when it cannot read the file."""
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: file not found (--points, the reconstruction cloud)")
+    try:
+        points = np.asarray(trimesh.load(path, file_type="ply", process=False).vertices, dtype=np.float64)
+    except Exception:  # noqa: BLE001 - any reader failure falls back to Open3D, which raises InputError
+        from pipeline.io import read_points_ply
+
+        return read_points_ply(path)["points"]
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+        raise InputError(f"{path}: no points could be read (expected a PLY point cloud)")
+    return points
+
+
+def _write_stl(path: Path, vertices_mm: np.ndarray, triangles: np.ndarray) -> None:
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices=vertices_mm, faces=triangles, process=False)
+    data = mesh.export(file_type="stl")
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: str | Path | None,
+                    out_dir: str | Path, options: FabricationOptions | dict | None = None,
+                    crop: dict | None = None) -> dict:
+    """Embody the crease pattern and write the print handoff into ``out_dir``.
+
+    fold_path: FOLD 1.2 crease pattern (docs/CONTRACTS.md); design_json: design.json with
+    "parameters" and "metrics"; points_ply: the uncropped reconstruction cloud (world mm) for
+    the thumb hole, or None; crop: the config's ``crop`` section (base_mm, planes).
+    Writes orthosis.3mf, panels_<rigid>.stl, creases_<compliant>.stl, ticket.json, ticket.md and
+    (when options.render) render.png.  Returns the ticket dict.  Bad input raises InputError;
+    a 3MF failing its strict read-back raises ThreeMFError.
+    """
+    t0 = time.perf_counter()
+    opts = options if isinstance(options, FabricationOptions) else FabricationOptions.from_dict(options)
+    out_dir = Path(out_dir)
+    names = output_names(opts)
+    pattern = read_fold(fold_path)
+    design = _read_design(design_json)
+    dropped: list[str] = []
+    design_out = {"parameters": scrub(design["parameters"], dropped), "metrics": scrub(design["metrics"], dropped)}
+    if dropped:
+        log.info("design.json: left out of the outputs (may identify a patient or a local path): %s", ", ".join(dropped))
+    rigid, compliant = opts.materials["rigid"], opts.materials["compliant"]
+    w, t = opts.crease_width_mm, opts.thickness_mm
+    log.info("crease pattern %s: %d faces (%d overlap), %d edges; crease width %.2f mm, thickness %.2f mm",
+             fold_path, pattern.n_faces, int(pattern.face_overlap.sum()), len(pattern.edges), w, t)
+
+    folds = fold_check(pattern, w, t, compliant.elongation_at_break_pct / 100.0, opts.fold_check)
+
+    points = None
+    wants_thumb = opts.thumb_hole.enabled and any(p.get("name") == "thumb" for p in (crop or {}).get("planes", []) or [])
+    if wants_thumb and points_ply is not None:
+        points = _read_points(points_ply)
+    hole, thumb_info = thumb_hole(pattern, points, crop, opts.thumb_hole)
+    closure, closure_info = closure_cutouts(pattern, w, opts.closure)
+    cuts = [c for c in (hole, closure) if c is not None]
+    sheet_cuts = CrossSection.batch_boolean(cuts, OpType.Add) if cuts else None
+    panel_cuts = offset(hole, 0.5 * w) if (hole is not None and opts.thumb_hole.soft_rim) else None
+    emb = embody(pattern, w, t, sheet_cuts, panel_cuts)
+
+    xy = np.concatenate([emb.panels.vertices_mm[:, :2], emb.creases.vertices_mm[:, :2]])
+    placement, place_info = place_on_tray(xy, (0.0, t), opts.printer.tray_mm, opts.printer.margin_mm, opts.printer.name)
+    bodies = [PrintBody(f"panels ({rigid.name})", rigid.name, (*rigid.display_color, 255),
+                        emb.panels.vertices_mm, emb.panels.triangles),
+              PrintBody(f"creases ({compliant.name})", compliant.name, (*compliant.display_color, 255),
+                        emb.creases.vertices_mm, emb.creases.triangles)]
+    software = f"orthosis {__version__}"
+    fab_params = {"crease_width_mm": w, "thickness_mm": t, "thickened_towards": "outer side (+z, top on the tray)",
+                  "rigid_material": rigid.name, "compliant_material": compliant.name, "printer": opts.printer.name,
+                  "closure": closure_info["kind"], "thumb_hole": bool(thumb_info.get("cut"))}
+    fold_bytes = Path(fold_path).read_bytes()
+    metadata = {
+        "Application": software,
+        "Description": (f"Origami (Yoshimura) hand orthosis, strained-joint embodiment: rigid panels {rigid.name}, "
+                        f"creases {compliant.name}; print flat on the tray, no supports"),
+        "software_version": software,
+        "design_parameters": json.dumps(design_out["parameters"], sort_keys=True),
+        "design_metrics": json.dumps(design_out["metrics"], sort_keys=True),
+        "fabrication_parameters": json.dumps(fab_params, sort_keys=True),
+        "crease_pattern_sha256": hashlib.sha256(fold_bytes).hexdigest(),
+    }
+    if opts.patient_label:
+        metadata["patient_label"] = opts.patient_label
+    path_3mf = out_dir / names["3mf"]
+    written = write_3mf(path_3mf, bodies, placement, metadata)
+    t_3mf = time.perf_counter() - t0
+    readback = check_3mf(path_3mf, bodies, placement, opts.printer.tray_mm)
+    log.info("3MF %s written and read back (strict, %d warnings) in %.2f s", path_3mf, readback["warnings"],
+             time.perf_counter() - t0)
+
+    placed = [(b.vertices_mm @ placement[:, :3].T + placement[:, 3], b.triangles) for b in (emb.panels, emb.creases)]
+    _write_stl(out_dir / names["stl_rigid"], *placed[0])
+    _write_stl(out_dir / names["stl_compliant"], *placed[1])
+    files = {"3mf": {"name": names["3mf"], "sha256": _sha256(path_3mf), **written},
+             "stl": {names["stl_rigid"]: _sha256(out_dir / names["stl_rigid"]),
+                     names["stl_compliant"]: _sha256(out_dir / names["stl_compliant"])}}
+    if opts.render:
+        from fabrication.render import render_tray
+
+        render_tray(out_dir / names["render"],
+                    [(placed[0][0], placed[0][1], (*rigid.display_color, 255), f"light: panels ({rigid.name})"),
+                     (placed[1][0], placed[1][1], (*compliant.display_color, 255), f"dark: creases ({compliant.name})")],
+                    opts.printer.tray_mm, title=f"{opts.printer.name} tray, {place_info['extent_mm'][0]:.0f} x "
+                                                f"{place_info['extent_mm'][1]:.0f} x {t:g} mm")
+        files["render"] = names["render"]
+    materials = [
+        {"role": "rigid panels", "name": bodies[0].name, "material": rigid.name, "volume_mm3": emb.panels.volume_mm3,
+         "density_g_cm3": rigid.density_g_cm3, "triangles": int(len(emb.panels.triangles)),
+         "pieces": emb.panels.components, "genus": emb.panels.genus, "stl": names["stl_rigid"]},
+        {"role": "crease network", "name": bodies[1].name, "material": compliant.name,
+         "volume_mm3": emb.creases.volume_mm3, "density_g_cm3": compliant.density_g_cm3,
+         "triangles": int(len(emb.creases.triangles)), "pieces": emb.creases.components,
+         "genus": emb.creases.genus, "stl": names["stl_compliant"],
+         "elongation_at_break_pct_estimate": compliant.elongation_at_break_pct},
+    ]
+    embodiment = {k: (round(v, 4) if isinstance(v, float) else v) for k, v in emb.checks.items()}
+    ticket = build_ticket(
+        software=software, printer=asdict(opts.printer) | {"tray_mm": list(opts.printer.tray_mm)},
+        materials=materials, placement=place_info, embodiment=embodiment, fold_check=folds,
+        thumb_hole=thumb_info, closure=closure_info, design=design_out, readback=readback, files=files,
+        fabrication_options=opts.as_dict(), runtime_s=time.perf_counter() - t0, patient_label=opts.patient_label)
+    ticket["runtime_to_3mf_s"] = round(t_3mf, 3)
+    write_ticket(out_dir, ticket)
+    log.info("fabrication: %.1f cm^3 %s + %.1f cm^3 %s, about %.0f g (estimate); %s in %.2f s",
+             materials[0]["volume_mm3"] / 1e3, rigid.name, materials[1]["volume_mm3"] / 1e3, compliant.name,
+             ticket["total_mass_g_estimate"], out_dir, time.perf_counter() - t0)
+    return ticket

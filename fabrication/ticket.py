@@ -1,0 +1,141 @@
+"""Print ticket: ``ticket.json`` (machine-readable) and ``ticket.md`` (for the print technician).
+
+Volumes in mm^3 and cm^3, masses in g from config densities (estimates, METHOD_NOTES §8),
+extent and placement in the tray frame (mm), why no supports are needed, the design
+parameters and metrics, the fold check, thumb hole and closure summaries.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipeline.io import atomic_path, write_json
+
+SUPPORT_RATIONALE = (
+    "No support material is needed: the part is a flat sheet of constant thickness lying on the tray. "
+    "Both bodies are vertical extrusions of 2D regions, so every surface is either the bottom face "
+    "(resting on the tray at z = 0), a vertical wall (panel/crease interfaces, outline, holes) or the "
+    "upward-facing top face; there is no overhang and no enclosed cavity.")
+
+
+def material_rows(bodies: list[dict]) -> list[dict]:
+    """Per-body volume and estimated mass.  bodies: [{role, name, material, volume_mm3, density_g_cm3, ...}]."""
+    rows = []
+    for b in bodies:
+        cm3 = b["volume_mm3"] / 1000.0
+        rows.append({**b, "volume_cm3": round(cm3, 3), "volume_mm3": round(b["volume_mm3"], 3),
+                     "mass_g_estimate": round(cm3 * b["density_g_cm3"], 2)})
+    return rows
+
+
+def build_ticket(*, software: str, printer: dict, materials: list[dict], placement: dict,
+                 embodiment: dict, fold_check: dict, thumb_hole: dict, closure: dict,
+                 design: dict, readback: dict, files: dict, fabrication_options: dict,
+                 runtime_s: float, patient_label: str | None) -> dict:
+    """Assemble the ticket dict (all lengths mm, volumes mm^3/cm^3, masses g)."""
+    rows = material_rows(materials)
+    ticket = {
+        "software": software,
+        "printer": printer,
+        "files": files,
+        "materials": rows,
+        "total_volume_cm3": round(sum(r["volume_cm3"] for r in rows), 3),
+        "total_mass_g_estimate": round(sum(r["mass_g_estimate"] for r in rows), 2),
+        "mass_note": "estimate: volume x density from config (datasheet values from memory, not a checked source)",
+        "placement": placement,
+        "supports": {"needed": False, "why": SUPPORT_RATIONALE},
+        "embodiment": embodiment,
+        "fold_check": fold_check,
+        "thumb_hole": thumb_hole,
+        "closure": closure,
+        "design": design,
+        "fabrication_options": fabrication_options,
+        "readback": readback,
+        "runtime_s": round(runtime_s, 3),
+    }
+    if patient_label:
+        ticket["patient_label"] = patient_label
+    return ticket
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list) and len(v) <= 8:
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def ticket_markdown(t: dict) -> str:
+    """Human-readable summary of a ticket dict."""
+    p, fc, th, cl = t["placement"], t["fold_check"], t["thumb_hole"], t["closure"]
+    lines = [f"# Print ticket: origami orthosis ({t['software']})", ""]
+    if t.get("patient_label"):
+        lines += [f"Label: {t['patient_label']}", ""]
+    lines += [f"Printer: **{t['printer']['name']}**, tray {_fmt(t['printer']['tray_mm'])} mm. "
+              f"File: `{t['files']['3mf']['name']}` (sha256 {t['files']['3mf']['sha256'][:16]}...).", "",
+              "## Materials (masses are estimates)", "",
+              "| body | material | volume (cm³) | density (g/cm³, est.) | mass (g, est.) | file |",
+              "|---|---|---:|---:|---:|---|"]
+    for r in t["materials"]:
+        lines.append(f"| {r['role']} | {r['material']} | {r['volume_cm3']:.2f} | {r['density_g_cm3']:.3f} | "
+                     f"{r['mass_g_estimate']:.1f} | `{r['stl']}` |")
+    lines += [f"| **total** | | **{t['total_volume_cm3']:.2f}** | | **{t['total_mass_g_estimate']:.1f}** | |", "",
+              t["mass_note"] + ".", "",
+              "## Placement", "",
+              f"- extent {_fmt(p['extent_mm'])} mm (x, y, z), rotated {p['rotation_deg']:.1f}° about z, "
+              f"centred on the tray, lowest point at z = 0",
+              f"- bounds {_fmt(p['bounds_min_mm'])} .. {_fmt(p['bounds_max_mm'])} mm in the tray frame "
+              f"(margin {p['margin_mm']:g} mm)", "",
+              "## Supports", "", t["supports"]["why"], "",
+              "## Embodiment (strained joint)", "",
+              f"- crease width {t['fabrication_options']['crease_width_mm']:g} mm, thickness "
+              f"{t['fabrication_options']['thickness_mm']:g} mm, thickened towards the outer side (top = outer side)",
+              f"- {t['embodiment']['faces']} faces; panels {t['embodiment']['panels_components']} pieces, crease network "
+              f"{t['embodiment']['creases_components']} piece(s); intersection of the two bodies "
+              f"{t['embodiment']['intersection_volume_mm3']:.3g} mm³", "",
+              "## Fold check", "",
+              f"- model: {fc['model']}",
+              f"- {fc['creases']} creases, {fc['failing']} failing; largest valley {fc['max_valley_deg']:.1f}° "
+              f"(collision limit {fc['valley_limit_deg']:.1f}°), largest mountain {fc['max_mountain_deg']:.1f}° "
+              f"(strain limit {fc['mountain_limit_deg']:.1f}°)",
+              f"- largest outer-fibre strain {100 * fc['max_tensile_strain']:.0f} % vs. elongation at break "
+              f"{100 * fc['elongation_at_break_estimate']:.0f} % (estimate); crease width needed "
+              f"{fc['crease_width_needed_mm']:.2f} mm", "",
+              "## Thumb hole", ""]
+    if th.get("cut"):
+        lines.append(f"- cut automatically: thumb radius {th['thumb_radius_mm']:.1f} mm + clearance "
+                     f"{th['clearance_mm']:g} mm, {th['area_mm2']:.0f} mm² over {len(th['faces'])} faces "
+                     f"({th['pieces']} piece(s) in the flat pattern)")
+    else:
+        lines.append(f"- none: {th.get('reason', 'not requested')}")
+    lines += ["", "## Closure", ""]
+    if cl["kind"] == "none" or not cl.get("pairs"):
+        lines.append(f"- none ({cl.get('reason', cl['kind'])})")
+    else:
+        size = (f"Ø {cl['hole_diameter_mm']:g} mm" if cl["kind"] == "holes"
+                else f"{cl['slot_length_mm']:g} x {cl['slot_width_mm']:g} mm")
+        lines.append(f"- {cl['pairs']} {cl['kind'][:-1]} pair(s), {size}, through the overlap column and the column "
+                     "it closes onto (aligned when folded)")
+    lines += ["", "## Design", "", "| parameter | value |", "|---|---|"]
+    for k, v in t["design"].get("parameters", {}).items():
+        lines.append(f"| {k} | {_fmt(v)} |")
+    lines += ["", "| metric | value |", "|---|---|"]
+    for k, v in t["design"].get("metrics", {}).items():
+        lines.append(f"| {k} | {_fmt(v)} |")
+    rb = t["readback"]
+    lines += ["", "## Checks", "",
+              f"- {rb['reader']}: {rb['warnings']} warnings; "
+              + ", ".join(f"{o['name']}: {o['material']}, manifold and oriented = {o['manifold_oriented']}"
+                          for o in rb["objects"]),
+              f"- runtime {t['runtime_s']:.2f} s", ""]
+    return "\n".join(lines)
+
+
+def write_ticket(out_dir: str | Path, ticket: dict) -> tuple[Path, Path]:
+    """Write ticket.json and ticket.md atomically into ``out_dir``."""
+    out_dir = Path(out_dir)
+    write_json(out_dir / "ticket.json", ticket)
+    with atomic_path(out_dir / "ticket.md") as tmp:
+        tmp.write_text(ticket_markdown(ticket), encoding="utf-8")   # the summary uses ³, °, Ø
+    return out_dir / "ticket.json", out_dir / "ticket.md"

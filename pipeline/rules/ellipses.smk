@@ -1,0 +1,40 @@
+# Phase 1 (§3.1): slice the cropped cloud every ellipses.step_mm and fit the
+# ellipse set E (Eq. 1-4).  `params.options` carries the whole config section,
+# so changing any ellipses.* value reruns this rule.  Captions are resolved
+# relative to this file, hence ../../report/.
+
+
+rule ellipses:
+    input:
+        cloud=f"results/{CASE}/cropped.ply",
+    output:
+        ellipses=f"results/{CASE}/ellipses.json",
+        figure=report(
+            f"results/{CASE}/figures/ellipses_cuts.png",
+            caption="../../report/ellipses_cuts.rst",
+            category="Ellipses",
+        ),
+        stack=report(
+            f"results/{CASE}/figures/ellipses_stack.png",
+            caption="../../report/ellipses_stack.rst",
+            category="Ellipses",
+        ),
+    params:
+        options=section_json("ellipses"),
+        figures_dir=lambda wildcards, output: os.path.dirname(output.figure),
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    log:
+        f"logs/{CASE}/ellipses.log",
+    shell:
+        "orthosis --log {log} ellipses --cloud {input.cloud:q} --out {output.ellipses:q} "
+        "--figures-dir {params.figures_dir:q} --options {params.options:q}"
+
+
+FINAL_OUTPUTS += [
+    f"results/{CASE}/ellipses.json",
+    f"results/{CASE}/figures/ellipses_cuts.png",
+    f"results/{CASE}/figures/ellipses_stack.png",
+]

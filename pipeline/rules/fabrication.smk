@@ -1,0 +1,55 @@
+# Fabrication (paper §3.3): the flat crease pattern -> strained-joint bodies (rigid
+# panels + compliant crease network) -> multi-material 3MF for the PolyJet printer,
+# per-material STLs, a print ticket and a render for the report.
+# CASE, config, json and FINAL_OUTPUTS come from the Snakefile.  `params.options`
+# carries the whole fabrication section (any change reruns the rule); `params.crop`
+# carries the crop section, whose "thumb" plane places the thumb hole.
+# Captions resolve relative to this file, hence ../../report/.
+
+FAB_DIR = f"results/{CASE}/fabrication"
+FAB_MATERIALS = config.get("fabrication", {}).get("materials", {})
+FAB_RIGID = FAB_MATERIALS.get("rigid", {}).get("name", "VeroWhitePlus")
+FAB_COMPLIANT = FAB_MATERIALS.get("compliant", {}).get("name", "Agilus30Black")
+
+
+rule fabricate:
+    input:
+        fold=f"results/{CASE}/design/crease_pattern.fold",
+        design=f"results/{CASE}/design/design.json",
+        points=f"results/{CASE}/reconstruction/points.ply",
+    output:
+        threemf=f"{FAB_DIR}/orthosis.3mf",
+        ticket=f"{FAB_DIR}/ticket.json",
+        ticket_md=f"{FAB_DIR}/ticket.md",
+        stl_rigid=f"{FAB_DIR}/panels_{FAB_RIGID}.stl",
+        stl_compliant=f"{FAB_DIR}/creases_{FAB_COMPLIANT}.stl",
+        render=report(
+            f"{FAB_DIR}/render.png",
+            caption="../../report/fabrication_render.rst",
+            category="Fabrication",
+        ),
+    params:
+        # render.png is a declared output, so it is always drawn here
+        options=json.dumps({**config["fabrication"], "render": True}, sort_keys=True),
+        crop=json.dumps(config["crop"], sort_keys=True),
+        out_dir=FAB_DIR,
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=10,
+    log:
+        f"logs/{CASE}/fabrication.log",
+    shell:
+        "orthosis --log {log} fabricate --fold {input.fold:q} --design {input.design:q} "
+        "--points {input.points:q} --out-dir {params.out_dir:q} "
+        "--options {params.options:q} --crop {params.crop:q}"
+
+
+FINAL_OUTPUTS += [
+    f"{FAB_DIR}/orthosis.3mf",
+    f"{FAB_DIR}/ticket.json",
+    f"{FAB_DIR}/ticket.md",
+    f"{FAB_DIR}/panels_{FAB_RIGID}.stl",
+    f"{FAB_DIR}/creases_{FAB_COMPLIANT}.stl",
+    f"{FAB_DIR}/render.png",
+]

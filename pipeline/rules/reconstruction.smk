@@ -1,0 +1,61 @@
+# Reconstruction: photos (or a scan) -> metric, board-aligned cloud -> cleaned, cropped arm.
+# CASE, config, json and FINAL_OUTPUTS come from the Snakefile; section_json from common.smk.
+
+
+def reconstruction_source(wildcards):
+    """The photos folder or the scan file the reconstruction reads."""
+    inp = config["input"]
+    return inp["scan"] if inp.get("scan") else inp["photos"]
+
+
+rule reconstruct:
+    input:
+        reconstruction_source,
+    output:
+        points=f"results/{CASE}/reconstruction/points.ply",
+        report=f"results/{CASE}/reconstruction/report.json",
+        sparse=directory(f"results/{CASE}/reconstruction/sparse"),
+    params:
+        input=section_json("input"),
+        board=section_json("board"),
+        options=json.dumps(config.get("reconstruction", {}), sort_keys=True, separators=(",", ":")),
+        out=f"results/{CASE}/reconstruction",
+    threads: workflow.cores
+    resources:
+        mem_mb=8000,
+        runtime=30,
+    log:
+        f"logs/{CASE}/reconstruct.log",
+    shell:
+        "orthosis --log {log} reconstruct --input {params.input:q} --board {params.board:q} "
+        "--options {params.options:q} --out {params.out:q} --threads {threads}"
+
+
+rule crop:
+    input:
+        points=f"results/{CASE}/reconstruction/points.ply",
+    output:
+        cropped=f"results/{CASE}/cropped.ply",
+        figure=report(
+            f"results/{CASE}/figures/crop.png",
+            caption="../../report/reconstruction_crop.rst",
+            category="Reconstruction",
+        ),
+    params:
+        crop=json.dumps(config.get("crop", {}), sort_keys=True, separators=(",", ":")),
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=10,
+    log:
+        f"logs/{CASE}/crop.log",
+    shell:
+        "orthosis --log {log} crop --points {input.points:q} --out {output.cropped:q} "
+        "--crop {params.crop:q} --figure {output.figure:q}"
+
+
+FINAL_OUTPUTS += [
+    f"results/{CASE}/reconstruction/points.ply",
+    f"results/{CASE}/reconstruction/report.json",
+    f"results/{CASE}/cropped.ply",
+]

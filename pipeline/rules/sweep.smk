@@ -1,0 +1,104 @@
+# Design-space sweep (paper §4.2, Table 1): the grid of (S, n, w) split into
+# config sweep.shards jobs, gathered into one table, filtered, and scored to
+# pick a design (docs/selection.md).  With design.select: auto the design
+# stage reads the winner from selected.json.  Rules declare only mem_mb,
+# runtime (minutes) and threads, so the same file runs locally and under
+# `--workflow-profile profiles/slurm`.  Captions resolve relative to this file.
+
+SWEEP = config.get("sweep", {})
+SWEEP_SHARDS = int(SWEEP.get("shards", 8))
+SWEEP_DIR = f"results/{CASE}/sweep"
+# The sweep section plus the design tolerances (and any optimiser settings of
+# the design section), so the sweep optimises exactly as the design stage does.
+_SWEEP_DESIGN_KEYS = ("max_evaluations_per_cut",)
+SWEEP_OPTIONS = json.dumps(
+    {
+        **SWEEP,
+        "tol_length_mm": config["design"].get("tol_length_mm", 20),
+        "tol_developability_deg": config["design"].get("tol_developability_deg", 1),
+        "design": {k: config["design"][k] for k in _SWEEP_DESIGN_KEYS if k in config["design"]},
+    },
+    sort_keys=True,
+    separators=(",", ":"),
+)
+# Runtime request per shard: the Table 1 grid of a 45-ellipse stack has 36,876
+# designs; 0.5 s a design is about twice what one core of this workstation
+# needs, so a cluster job is not killed at its limit.  Override per site with
+# --set-resources sweep_shard:runtime=...
+_SWEEP_DESIGNS = SWEEP.get("limit") or 36876
+_SWEEP_SHARD_MIN = 10 + int(_SWEEP_DESIGNS / SWEEP_SHARDS * 0.5 / 60)
+
+
+wildcard_constraints:
+    shard=r"\d+",
+
+
+rule sweep_shard:
+    input:
+        ellipses=f"results/{CASE}/ellipses.json",
+    output:
+        f"{SWEEP_DIR}/shards/{{shard}}.csv",
+    params:
+        options=SWEEP_OPTIONS,
+        shards=SWEEP_SHARDS,
+    log:
+        f"logs/{CASE}/sweep_shard_{{shard}}.log",
+    threads: 1
+    resources:
+        mem_mb=1024,
+        runtime=_SWEEP_SHARD_MIN,
+    # one BLAS thread: the optimiser's small solves slow down many times when
+    # OpenBLAS threads of parallel shards compete for the same cores
+    shell:
+        "OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1"
+        " orthosis sweep-shard --ellipses {input.ellipses} --shard {wildcards.shard} --shards {params.shards}"
+        " --options '{params.options}' --out {output} 2> {log}"
+
+
+rule sweep_gather:
+    input:
+        shards=expand(f"{SWEEP_DIR}/shards/{{shard}}.csv", shard=range(SWEEP_SHARDS)),
+        ellipses=f"results/{CASE}/ellipses.json",
+        cloud=f"results/{CASE}/cropped.ply",
+    output:
+        designs=f"{SWEEP_DIR}/designs.csv",
+        selected=f"{SWEEP_DIR}/selected.json",
+        violations=report(
+            f"{SWEEP_DIR}/violations.png",
+            caption="../../report/sweep_violations.rst",
+            category="Design space",
+        ),
+        counts=report(
+            f"{SWEEP_DIR}/filter_counts.png",
+            caption="../../report/sweep_counts.rst",
+            category="Design space",
+        ),
+        top=report(
+            f"{SWEEP_DIR}/top_designs.png",
+            caption="../../report/sweep_top.rst",
+            category="Design space",
+        ),
+    params:
+        options=SWEEP_OPTIONS,
+    log:
+        f"logs/{CASE}/sweep_gather.log",
+    threads: 2
+    resources:
+        mem_mb=2048,
+        runtime=30,
+    shell:
+        "orthosis sweep-gather --shards-csv {input.shards} --ellipses {input.ellipses} --cloud {input.cloud}"
+        " --options '{params.options}' --designs {output.designs} --selected {output.selected}"
+        " --fig-violations {output.violations} --fig-counts {output.counts} --fig-top {output.top}"
+        " --threads {threads} 2> {log}"
+
+
+FINAL_OUTPUTS.extend(
+    [
+        f"{SWEEP_DIR}/designs.csv",
+        f"{SWEEP_DIR}/selected.json",
+        f"{SWEEP_DIR}/violations.png",
+        f"{SWEEP_DIR}/filter_counts.png",
+        f"{SWEEP_DIR}/top_designs.png",
+    ]
+)

@@ -1,0 +1,1 @@
+"""Photos or scan -> metric point cloud -> cropped arm -> ellipse stack E."""

@@ -1,0 +1,64 @@
+"""`orthosis crop`: clean the cloud (board/table, outliers, detached clusters) and crop base and planes.
+
+    orthosis crop --points results/{case}/reconstruction/points.ply --out results/{case}/cropped.ply \
+        --crop '<json of config crop>' --figure results/{case}/figures/crop.png
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pipeline.errors import InputError
+from pipeline.log import get_logger
+
+log = get_logger("reconstruction.crop")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--points", required=True, help="input cloud (PLY, world frame, mm)")
+    parser.add_argument("--out", required=True, help="cropped cloud (PLY)")
+    parser.add_argument("--crop", default=None, help="JSON of the config section crop")
+    parser.add_argument("--figure", default=None, help="PNG of the cropped cloud and the planes")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the plane RANSAC")
+
+
+def crop_cloud(points_path, out_path, options, figure_path=None, seed: int = 0) -> dict:
+    """Read, clean, crop, write the cropped cloud (and figure).  Returns counts.  No output on error."""
+    from pipeline.io import read_points_ply, write_points_ply
+    from reconstruction.clean import clean_cloud
+    from reconstruction.crop import crop_mask, save_crop_figure
+
+    cloud = read_points_ply(points_path)
+    points = cloud["points"]
+    cleaned = clean_cloud(points, seed=seed)
+    keep = cleaned.keep & crop_mask(points, options)
+    if not keep.any():
+        raise InputError(f"crop: no points of {points_path} remain after cleaning and cropping "
+                         f"(base_mm={options.base_mm:g}, {len(options.planes)} plane(s)); expected crop.base_mm "
+                         "and crop.planes that leave part of the arm")
+    counts = dict(cleaned.counts, cropped=int(keep.sum()))
+    log.info("crop: %d of %d points kept (base z >= %g mm, %d plane(s))", counts["cropped"], len(points),
+             options.base_mm, len(options.planes))
+    colors = cloud["colors"][keep] if "colors" in cloud else None
+    normals = cloud["normals"][keep] if "normals" in cloud else None
+    written = []
+    try:
+        if figure_path:
+            save_crop_figure(figure_path, points, keep, options,
+                             title=f"{Path(points_path).name}: {counts['cropped']} of {len(points)} points kept")
+            written.append(Path(figure_path))
+        write_points_ply(out_path, points[keep], colors, normals)
+    except BaseException:
+        for path in written:             # all or nothing: no figure without its cloud
+            path.unlink(missing_ok=True)
+        raise
+    return counts
+
+
+def run(args: argparse.Namespace) -> None:
+    from reconstruction.cli_reconstruct import parse_json
+    from reconstruction.options import CropOptions
+
+    options = CropOptions.from_dict(parse_json(args.crop, "--crop"))
+    crop_cloud(args.points, args.out, options, args.figure, args.seed)

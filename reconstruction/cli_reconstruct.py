@@ -1,0 +1,51 @@
+"""`orthosis reconstruct`: photos or a scan -> metric point cloud in the board frame.
+
+    orthosis reconstruct --input '<json of config input>' --board '<json of config board>' \
+        --options '<json of config reconstruction>' --out results/{case}/reconstruction [--threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from pipeline.errors import InputError
+
+
+def parse_json(text: str | None, key: str) -> dict:
+    """A JSON object given on the command line (None or "" -> {}); InputError naming the option otherwise."""
+    if text is None or text.strip() == "":
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{key}: not valid JSON ({exc.msg} at column {exc.colno}); expected a JSON object") from None
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise InputError(f"{key}: expected a JSON object, got {type(value).__name__}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--input", required=True, help="JSON of the config section input (photos or scan)")
+    parser.add_argument("--board", default=None, help="JSON of the config section board (needed for photos)")
+    parser.add_argument("--options", default=None, help="JSON of the config section reconstruction")
+    parser.add_argument("--out", required=True, help="output folder, e.g. results/{case}/reconstruction")
+    parser.add_argument("--threads", type=int, default=None, help="override reconstruction.num_threads")
+
+
+def run(args: argparse.Namespace) -> None:
+    from reconstruction.board import BoardSpec
+    from reconstruction.options import InputOptions, ReconstructionOptions
+    from reconstruction.reconstruct import run_reconstruction
+
+    inputs = InputOptions.from_dict(parse_json(args.input, "--input"))
+    options_dict = parse_json(args.options, "--options")
+    if args.threads is not None:
+        options_dict["num_threads"] = args.threads
+    options = ReconstructionOptions.from_dict(options_dict)
+    board_dict = parse_json(args.board, "--board")
+    board = BoardSpec.from_dict(board_dict) if (board_dict or inputs.scan is None) else None
+    source = inputs.scan if inputs.scan is not None else inputs.photos
+    run_reconstruction(source, args.out, inputs, board, options)

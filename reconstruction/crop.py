@@ -1,0 +1,107 @@
+"""Cropping by the base height and up to three planes, and the figure that shows it.
+
+World frame, mm.  The base removes every point with z < base_mm; each plane
+removes the half-space its normal points into: (x - point_mm) · normal > 0.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from reconstruction.options import CropOptions, CropPlane
+
+
+def crop_mask(points_mm: np.ndarray, options: CropOptions) -> np.ndarray:
+    """(N,) keep-mask: z >= base_mm and on the back side of every plane."""
+    points_mm = np.asarray(points_mm, float).reshape(-1, 3)
+    keep = points_mm[:, 2] >= options.base_mm
+    for plane in options.planes:
+        keep &= plane_side(points_mm, plane) <= 0.0
+    return keep
+
+
+def plane_side(points_mm: np.ndarray, plane: CropPlane) -> np.ndarray:
+    """(N,) signed distance in mm, positive in the removed half-space."""
+    return (np.asarray(points_mm, float) - np.asarray(plane.point_mm)) @ np.asarray(plane.normal)
+
+
+def _plane_trace(plane: CropPlane, axes: tuple[int, int], lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """Segment where the plane crosses the view plane through its point: (2, 2) in view coords, or None.
+
+    The view plane of axes (i, j) is spanned by those world axes through plane.point_mm;
+    the trace is the line {p : (p - point)·normal = 0} in it, clipped to [lo, hi].
+    """
+    i, j = axes
+    n = np.asarray(plane.normal)[[i, j]]
+    p = np.asarray(plane.point_mm)[[i, j]]
+    if np.linalg.norm(n) < 1e-6:        # plane parallel to the view plane: no line
+        return None
+    d = np.array([-n[1], n[0]]) / np.linalg.norm(n)
+    span = float(np.linalg.norm(hi - lo)) + float(np.linalg.norm(p - (lo + hi) / 2))
+    return np.vstack([p - span * d, p + span * d])
+
+
+def save_crop_figure(path: str | Path, points_mm: np.ndarray, keep: np.ndarray, options: CropOptions,
+                     title: str = "", max_points: int = 40_000) -> None:
+    """PNG: front (x-z) and side (y-z) views plus a 3D view of the kept points (colour = z),
+    removed points in grey, the base and the planes as lines.  Written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pipeline.io import atomic_path
+
+    points_mm = np.asarray(points_mm, float).reshape(-1, 3)
+    rng = np.random.default_rng(0)
+    sel = np.arange(len(points_mm))
+    if len(sel) > max_points:
+        sel = np.sort(rng.choice(len(sel), max_points, replace=False))
+    p, k = points_mm[sel], keep[sel]
+    lo = points_mm.min(0) if len(points_mm) else np.zeros(3)
+    hi = points_mm.max(0) if len(points_mm) else np.ones(3)
+    fig = plt.figure(figsize=(13, 5.5), dpi=110)
+    colors = plt.cm.tab10(np.arange(3))
+    for col, (axes, name) in enumerate((((0, 2), "front (x-z)"), ((1, 2), "side (y-z)"))):
+        ax = fig.add_subplot(1, 3, col + 1)
+        i, j = axes
+        ax.scatter(p[~k, i], p[~k, j], s=0.3, c="0.8", linewidths=0, rasterized=True)
+        ax.scatter(p[k, i], p[k, j], s=0.3, c=p[k, 2], cmap="viridis", linewidths=0, rasterized=True)
+        ax.axhline(options.base_mm, color="k", lw=1, ls="--")
+        ax.text(lo[i], options.base_mm, f" base z={options.base_mm:g}", va="bottom", fontsize=8)
+        for c, plane in zip(colors, options.planes):
+            seg = _plane_trace(plane, axes, lo[[i, j]], hi[[i, j]])
+            if seg is not None:
+                ax.plot(seg[:, 0], seg[:, 1], color=c, lw=1.5, label=plane.name)
+                arrow = np.asarray(plane.normal)[[i, j]] * 15.0
+                pt = np.asarray(plane.point_mm)[[i, j]]
+                ax.annotate("", pt + arrow, pt, arrowprops=dict(arrowstyle="->", color=c))
+        ax.set_xlim(lo[i] - 10, hi[i] + 10)
+        ax.set_ylim(lo[j] - 10, hi[j] + 10)
+        ax.set_aspect("equal")
+        ax.set_xlabel("xyz"[i] + " [mm]")
+        ax.set_ylabel("xyz"[j] + " [mm]")
+        ax.set_title(name, fontsize=10)
+        if options.planes:
+            ax.legend(fontsize=8, loc="upper right")
+    ax3 = fig.add_subplot(1, 3, 3, projection="3d")
+    if k.any():
+        ax3.scatter(p[k, 0], p[k, 1], p[k, 2], s=0.3, c=p[k, 2], cmap="viridis", linewidths=0)
+        c_lo, c_hi = p[k].min(0), p[k].max(0)
+        half = float((c_hi - c_lo).max()) / 2
+        mid = (c_lo + c_hi) / 2
+        ax3.set_xlim(mid[0] - half, mid[0] + half)
+        ax3.set_ylim(mid[1] - half, mid[1] + half)
+        ax3.set_zlim(mid[2] - half, mid[2] + half)
+    ax3.set_title(f"kept: {int(keep.sum())} of {len(keep)} points", fontsize=10)
+    ax3.set_xlabel("x")
+    ax3.set_ylabel("y")
+    ax3.set_zlabel("z")
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)

@@ -1,0 +1,169 @@
+"""Stage ``reconstruct``: photos (or a scan) -> metric point cloud in the board's world frame.
+
+Writes, into ``out_dir`` (results/{case}/reconstruction):
+
+* ``points.ply``  dense cloud, world mm, colours and normals (board/table still present);
+* ``sparse/``     the COLMAP model (cameras, images, points3D; binary) in world mm,
+                  readable by COLMAP's GUI; an empty model for a scan;
+* ``report.json`` images registered/total, reprojection error, board residual, corners
+                  and images used, dense statistics, timings.
+
+Everything is built in a staging folder next to ``out_dir`` and moved into place
+only when complete, so a failed run leaves no partial outputs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import InputError
+from pipeline.io import write_json, write_points_ply
+from pipeline.log import get_logger
+from reconstruction.board import BoardSpec
+from reconstruction.options import InputOptions, ReconstructionOptions
+
+log = get_logger("reconstruction.reconstruct")
+
+
+@contextlib.contextmanager
+def staged_dir(out_dir: Path):
+    """Yield a fresh staging folder; on success it replaces ``out_dir``, on failure it is removed."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    stage = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
+    shutil.rmtree(stage, ignore_errors=True)
+    stage.mkdir()
+    try:
+        yield stage
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
+    if out_dir.exists():
+        os.replace(out_dir, old)
+    os.replace(stage, out_dir)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _versions() -> dict:
+    import cv2
+    import pycolmap
+
+    return {"pycolmap": pycolmap.__version__, "opencv": cv2.__version__, "pycolmap_has_cuda": bool(pycolmap.has_cuda)}
+
+
+def _reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, board: BoardSpec,
+                        options: ReconstructionOptions) -> dict:
+    import pycolmap
+
+    from reconstruction.board_alignment import align_to_board, transform_model
+    from reconstruction.photos import list_photos, prepare_images
+    from reconstruction.sfm import run_sfm
+
+    timings: dict[str, float] = {}
+    pycolmap.set_random_seed(options.seed)
+    t0 = time.perf_counter()
+    photos = list_photos(photos_dir)
+    work = stage / "work"
+    image_dir = work / "images"
+    images = prepare_images(photos, image_dir, inputs.max_image_size_px, inputs.focal_length_px)
+    timings["photos_s"] = time.perf_counter() - t0
+    sfm = run_sfm(image_dir, images, work, options)
+    timings.update({k: v for k, v in sfm.timings_s.items() if k.endswith("_s")})
+    rec = sfm.reconstruction
+    t0 = time.perf_counter()
+    alignment = align_to_board(rec, image_dir, board, options.max_board_residual_mm, options.min_board_images)
+    transform_model(rec, alignment.world_from_sfm)
+    timings["board_s"] = time.perf_counter() - t0
+    # dense
+    t0 = time.perf_counter()
+    dense = _dense(rec, image_dir, work, options)
+    timings["dense_s"] = time.perf_counter() - t0
+    if len(dense.points_mm) == 0:
+        raise InputError(f"input.photos: {photos_dir}: the dense reconstruction produced no points; expected "
+                         "sharp, overlapping photos of a textured arm")
+    sparse_dir = stage / "sparse"
+    sparse_dir.mkdir()
+    rec.write_binary(str(sparse_dir))
+    write_points_ply(stage / "points.ply", dense.points_mm, dense.colors, dense.normals)
+    cams = {int(cid): {"model": cam.model_name if hasattr(cam, "model_name") else str(cam.model),
+                       "width": cam.width, "height": cam.height, "params": list(map(float, cam.params))}
+            for cid, cam in rec.cameras.items()}
+    registered = {rec.image(i).name for i in rec.reg_image_ids()}
+    return {
+        "source": {"kind": "photos", "path": str(photos_dir), "photos_total": len(photos),
+                   "photos_usable": len(images),
+                   "skipped": sorted({p.name for p in photos} - {Path(im.source).name for im in images}),
+                   "focal_prior": sorted({im.focal_source for im in images})},
+        "sfm": {"images_total": sfm.n_images, "images_registered": sfm.n_registered,
+                "unregistered": sorted({im.name for im in images} - registered),
+                "points3d": sfm.n_points3d, "mean_reprojection_error_px": sfm.mean_reprojection_error_px,
+                "matcher": sfm.timings_s.get("matcher"), "cameras": cams},
+        "board": {"spec": board.to_dict(), **alignment.report()},
+        "dense": dense.stats,
+        "points": int(len(dense.points_mm)),
+        "timings_s": timings,
+    }
+
+
+def _dense(rec, image_dir: Path, work: Path, options: ReconstructionOptions):
+    from reconstruction.dense_cpu import DenseCpuOptions, dense_cpu
+    from reconstruction.dense_cuda import cuda_available, dense_cuda
+
+    use_cuda = options.dense == "cuda" or (options.dense == "auto" and cuda_available())
+    if use_cuda and not cuda_available():
+        raise InputError("reconstruction.dense: 'cuda' needs pycolmap built with CUDA (pip package pycolmap-cuda12); "
+                         "expected auto or cpu on this machine")
+    if use_cuda:
+        return dense_cuda(rec, image_dir, work / "dense", options.dense_max_image_size_px, options.num_threads)
+    return dense_cpu(rec, image_dir, DenseCpuOptions(max_image_size_px=options.dense_max_image_size_px,
+                                                     num_threads=options.num_threads))
+
+
+def _reconstruct_scan(scan: Path, stage: Path, inputs: InputOptions, options: ReconstructionOptions) -> dict:
+    import pycolmap
+
+    from reconstruction.scan_import import import_scan
+
+    t0 = time.perf_counter()
+    cloud = import_scan(scan, inputs.scan_units, inputs.align, seed=options.seed)
+    colors = cloud.colors if cloud.colors is not None else np.full((len(cloud.points_mm), 3), 200, np.uint8)
+    write_points_ply(stage / "points.ply", cloud.points_mm, colors, cloud.normals)
+    sparse_dir = stage / "sparse"
+    sparse_dir.mkdir()
+    pycolmap.Reconstruction().write_binary(str(sparse_dir))   # keeps the output layout of the photo path
+    return {"source": {"kind": "scan", **cloud.info}, "points": int(len(cloud.points_mm)),
+            "timings_s": {"scan_import_s": time.perf_counter() - t0}}
+
+
+def run_reconstruction(source: str | Path, out_dir: str | Path, inputs: InputOptions, board: BoardSpec | None,
+                       options: ReconstructionOptions) -> dict:
+    """Photos folder or scan file -> ``out_dir`` with points.ply, sparse/, report.json.  Returns the report.
+
+    source: the photos folder (inputs.photos) or scan file (inputs.scan).  board: required for photos.
+    Raises InputError (one line) for bad input; nothing is written then.
+    """
+    source = Path(source)
+    out_dir = Path(out_dir)
+    t_start = time.perf_counter()
+    with staged_dir(out_dir) as stage:
+        if inputs.scan is not None:
+            report = _reconstruct_scan(source, stage, inputs, options)
+        else:
+            if board is None:
+                raise InputError("board: missing; photos need the ChArUco board's dictionary and size")
+            report = _reconstruct_photos(source, stage, inputs, board, options)
+        shutil.rmtree(stage / "work", ignore_errors=True)
+        report["timings_s"]["total_s"] = time.perf_counter() - t_start
+        report["versions"] = _versions()
+        report["options"] = {"input": inputs.__dict__, "reconstruction": options.__dict__}
+        write_json(stage / "report.json", report)
+    log.info("reconstruction written to %s: %d points (%.1fs)", out_dir, report["points"],
+             report["timings_s"]["total_s"])
+    return report

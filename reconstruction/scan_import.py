@@ -1,0 +1,162 @@
+"""Scan import: a PLY/OBJ/STL point cloud or mesh from a phone scanner app -> points in world mm.
+
+Meshes are sampled uniformly by area (density ``SCAN_SAMPLES_PER_MM2``), point
+clouds are taken as they are.  ``units`` scales the file to millimetres;
+``align`` either keeps the file's frame as the world frame or puts the long
+axis (PCA) on +z with the lower end at z = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import InputError
+from pipeline.log import get_logger
+from reconstruction import tolerances as tol
+
+log = get_logger("reconstruction.scan")
+
+_UNIT_TO_MM = {"mm": 1.0, "m": 1000.0}
+
+
+@dataclass
+class ScanCloud:
+    """points_mm (N, 3) world frame; colors (N, 3) uint8 or None; normals (N, 3) unit or None."""
+
+    points_mm: np.ndarray
+    colors: np.ndarray | None = None
+    normals: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+
+def _load_geometry(path: Path):
+    import trimesh
+
+    try:
+        geom = trimesh.load(str(path), force=None, process=False)
+    except Exception as exc:  # trimesh raises many types for unparsable files
+        msg = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+        raise InputError(f"input.scan: {path}: not a readable point cloud or mesh ({msg}); "
+                         "expected a PLY, OBJ or STL file") from None
+    if isinstance(geom, trimesh.Scene):
+        parts = [g for g in geom.dump() if isinstance(g, (trimesh.Trimesh, trimesh.PointCloud))]
+        meshes = [g for g in parts if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+        if meshes:
+            geom = trimesh.util.concatenate(meshes)
+        elif parts:
+            geom = trimesh.PointCloud(np.vstack([np.asarray(g.vertices) for g in parts]))
+        else:
+            geom = None
+    if not isinstance(geom, (trimesh.Trimesh, trimesh.PointCloud)):
+        raise InputError(f"input.scan: {path}: holds no point cloud or mesh; expected a PLY, OBJ or STL "
+                         "file with vertices (and optionally faces)")
+    return geom
+
+
+def _sample_mesh(mesh, scale_to_mm: float, seed: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """Area-uniform samples of a mesh -> points (N,3) file units, colors (N,3) uint8|None, normals (N,3)."""
+    import trimesh
+
+    area_mm2 = float(mesh.area) * scale_to_mm ** 2
+    count = int(np.clip(area_mm2 * tol.SCAN_SAMPLES_PER_MM2, tol.SCAN_MIN_POINTS, tol.SCAN_MAX_SAMPLES))
+    has_color = getattr(mesh.visual, "kind", None) in ("vertex", "face")
+    if has_color:
+        points, face_index, colors = trimesh.sample.sample_surface(mesh, count, sample_color=True, seed=seed)
+        colors = np.asarray(colors)[:, :3].astype(np.uint8)
+    else:
+        points, face_index = trimesh.sample.sample_surface(mesh, count, seed=seed)
+        colors = None
+    normals = np.asarray(mesh.face_normals)[face_index]
+    return np.asarray(points, float), colors, normals
+
+
+def _auto_align(points_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid transform putting the PCA long axis on +z, the lower end at z = 0.
+
+    Returns (R (3,3), t (3,)) with world = R @ file + t.  Signs are fixed so the
+    result is deterministic: the long axis keeps a non-negative component along
+    the file's +z (ties: +y, then +x), the second axis becomes x with the same rule
+    on the file's +x.  x and y are centred on the centroid.  The lower end is the
+    0.1th percentile of z, so a few stray points below the scan do not move it.
+    """
+    centroid = points_mm.mean(0)
+    cov = np.cov((points_mm - centroid).T)
+    evals, evecs = np.linalg.eigh(cov)                # ascending
+    axes = evecs[:, ::-1].T.copy()                    # rows: long, middle, short
+
+    def orient(v: np.ndarray, order: tuple[int, ...]) -> np.ndarray:
+        for k in order:
+            if abs(v[k]) > 1e-6:
+                return v if v[k] > 0 else -v
+        return v
+
+    ez = orient(axes[0], (2, 1, 0))
+    ex = orient(axes[1], (0, 1, 2))
+    ey = np.cross(ez, ex)
+    rotation = np.vstack([ex, ey, ez])                # rows: world axes in file coordinates
+    rotated = (points_mm - centroid) @ rotation.T
+    z0 = np.percentile(rotated[:, 2], 0.1)
+    translation = -rotation @ centroid - np.array([0.0, 0.0, z0])
+    return rotation, translation
+
+
+def import_scan(path: str | Path, units: str = "mm", align: str = "keep", seed: int = 0) -> ScanCloud:
+    """Read a scan and return its points in world millimetres.
+
+    path: PLY/OBJ/STL point cloud or triangle mesh.  units: "mm" or "m" (the file's unit).
+    align: "keep" (the file's frame is the world frame) or "auto" (see _auto_align).
+    Raises InputError for a missing, unreadable, empty or implausibly sized scan.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"input.scan: {path}: file not found; expected a PLY, OBJ or STL file")
+    if path.suffix.lower() not in tol.SCAN_SUFFIXES:
+        raise InputError(f"input.scan: {path}: unsupported file type {path.suffix!r}; expected .ply, .obj or .stl")
+    if units not in _UNIT_TO_MM:
+        raise InputError(f"input.scan_units: {units!r} is not accepted; expected mm or m")
+    if align not in ("keep", "auto"):
+        raise InputError(f"input.align: {align!r} is not accepted; expected keep or auto")
+    if path.stat().st_size == 0:
+        raise InputError(f"input.scan: {path}: file is empty; expected a PLY, OBJ or STL point cloud or mesh")
+    import trimesh
+
+    geom = _load_geometry(path)
+    scale = _UNIT_TO_MM[units]
+    vertices = np.asarray(geom.vertices, float)
+    vertices = vertices[np.isfinite(vertices).all(1)] if len(vertices) else vertices.reshape(0, 3)
+    if len(vertices) == 0:
+        raise InputError(f"input.scan: {path}: contains no points; expected a non-empty point cloud or mesh")
+    extent_mm = float(np.linalg.norm(np.ptp(vertices, axis=0))) * scale
+    if not tol.SCAN_MIN_EXTENT_MM <= extent_mm <= tol.SCAN_MAX_EXTENT_MM:
+        raise InputError(f"input.scan_units: {path}: the scan is {extent_mm:.4g} mm across in unit {units!r}; "
+                         f"expected {tol.SCAN_MIN_EXTENT_MM:g} to {tol.SCAN_MAX_EXTENT_MM:g} mm for a forearm "
+                         "(check input.scan_units: mm or m)")
+    colors = normals = None
+    is_mesh = isinstance(geom, trimesh.Trimesh) and len(geom.faces) > 0 and float(geom.area) > 0
+    if is_mesh:
+        points, colors, normals = _sample_mesh(geom, scale, seed)
+        kind = "mesh"
+    else:
+        points = vertices
+        raw_colors = getattr(geom, "colors", None)
+        if raw_colors is not None and len(raw_colors) == len(geom.vertices) and len(raw_colors):
+            colors = np.asarray(raw_colors)[:, :3].astype(np.uint8)
+            colors = colors[np.isfinite(np.asarray(geom.vertices, float)).all(1)]
+        kind = "point cloud"
+    if len(points) < tol.SCAN_MIN_POINTS:
+        raise InputError(f"input.scan: {path}: only {len(points)} points; expected at least {tol.SCAN_MIN_POINTS}")
+    points_mm = points * scale
+    info = {"source": str(path), "kind": kind, "units": units, "align": align,
+            "n_vertices": int(len(vertices)), "n_points": int(len(points_mm)), "extent_mm": extent_mm}
+    if align == "auto":
+        rotation, translation = _auto_align(points_mm)
+        points_mm = points_mm @ rotation.T + translation
+        if normals is not None:
+            normals = normals @ rotation.T
+        info["world_from_file"] = np.hstack([rotation, translation[:, None]]).tolist()
+    log.info("scan %s: %s, %d points, %.0f mm across (%s, align %s)", path.name, kind, len(points_mm),
+             extent_mm, units, align)
+    return ScanCloud(points_mm, colors, normals, info)

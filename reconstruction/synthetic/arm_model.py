@@ -1,0 +1,406 @@
+"""Analytic forearm-and-hand model standing on the board, and its triangle mesh.
+
+World frame (docs/CONTRACTS.md), mm.  The **main body** (forearm, wrist, palm) is a
+stack of horizontal ellipses: at height z its section is the ellipse with centre
+(cx(z), cy(z)), rotation theta(z) (of the semi-axis a about +z, from +x), semi-axes
+a(z) >= b(z).  All profile functions are smooth (C2) in z.  A point at eccentric
+angle t of the section at z is
+
+    p(t, z) = (cx, cy) + R(theta) (a cos t, b sin t),   at height z.
+
+The body runs from z = Z_BOTTOM (just inside the board, the elbow rests on it) to a
+dome closing it at Z_TOP; below Z_DOME_START its sections are exactly these
+ellipses.  The thumb (one curved tube leaving the palm's +x face) and four
+fingers (tubes from the palm top) are separate closed submeshes that interpenetrate
+the palm.  The geometry is laid out for the crop of configs/config.yaml (CROP):
+
+* the base cut (z < 30) and the fingers plane (z > 262) remove only body below 30,
+  body above 262 and all finger surface (finger tubes lie entirely above z = 264);
+* the thumb plane through (30, 0, 232), normal (0.8, 0, 0.6) removes every part of
+  the thumb tube that is outside the body (the thumb leaves the palm's +x face
+  above z ~ 250, its root lies inside the palm from z ~ 237); it also shaves a shallow
+  sliver off the body's +x face from z ~ 246 up (9 % of the section's eccentric angle
+  at z = 247, 19 % at 250, depth <= 2.3 mm at 250), so the 245 band's top and the 250
+  section lose a short arc (the remaining points still lie exactly on the true
+  ellipse); sections up to 240 with their +-2 mm bands are untouched (>= 2.4 mm clear).
+
+:func:`crop_report` measures these margins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# --- main body profile (mm, rad) -------------------------------------------------
+Z_BOTTOM = -2.5            # bottom cap (the board top is z = 0, the board is 3 mm thick)
+Z_DOME_START = 268.0       # sections are the exact profile ellipses below this height
+Z_TOP = 284.0              # the dome closes the palm here
+Z_WRIST = 205.0            # narrowest section; sleeve ends just below (render.SLEEVE_TOP_MM)
+RING_STEP_MM = 2.5         # body rings at every multiple of 2.5 mm (so at every 5 mm height H exactly)
+N_DOME_RINGS = 10          # extra rings on the dome
+N_RING = 512               # vertices per ring at equal eccentric-angle steps; chord sag <= a dt^2/8 < 0.001 mm
+
+A_WRIST, B_WRIST = 30.0, 20.0         # semi-axes at the wrist
+A_ELBOW_GAIN, B_ELBOW_GAIN = 13.0, 13.0  # added towards the elbow (smooth taper over ELBOW_TAPER_MM)
+ELBOW_TAPER_MM = 165.0
+A_BELLY, B_BELLY, Z_BELLY, W_BELLY = 2.0, 1.5, 75.0, 35.0  # muscle belly (Gaussian bump)
+A_PALM_GAIN, B_PALM_GAIN = 12.5, -4.0  # palm: wider, flatter (a ~42.5, b ~16)
+PALM_RISE_MM = 42.0                    # wrist -> palm transition length
+THETA_ELBOW, THETA_TWIST, TWIST_FROM, TWIST_LENGTH = 0.96, 0.52, 10.0, 250.0  # 55 -> 85 deg: 29.8 deg twist
+CX_LEAN, CX_LEAN_FROM, CX_LEAN_LENGTH = 3.0, 20.0, 230.0     # the palm sits a little to +x
+CY_SHIFT, CY_SHIFT_FROM, CY_SHIFT_LENGTH, CY_ELBOW = 12.0, 30.0, 200.0, -4.0  # and leans to +y
+
+# --- crop the geometry is laid out for (same as configs/config.yaml) ---------------
+CROP = {
+    "base_mm": 30.0,
+    "planes": [
+        {"name": "fingers", "point_mm": [0.0, 0.0, 262.0], "normal": [0.0, 0.0, 1.0]},
+        {"name": "thumb", "point_mm": [30.0, 0.0, 232.0], "normal": [0.8, 0.0, 0.6]},
+    ],
+}
+GT_HEIGHTS_MM = np.arange(30.0, 250.0 + 1e-9, 5.0)  # ground-truth ellipse heights
+
+# --- thumb and fingers (tubes) -----------------------------------------------------
+N_TUBE_AROUND = 48          # vertices per tube ring
+TUBE_AXIS_SAMPLES = 36      # rings along a tube axis
+TUBE_CAP_RINGS = 8          # rings on each hemispherical end cap
+THUMB_EXIT_Z = 256.0        # height where the thumb axis crosses the thumb crop plane
+THUMB_DEPTH_MM = 16.0       # the axis starts this far back along THUMB_DIR, inside the palm
+THUMB_DIR = (0.8, 0.0, 0.6)           # first part: along the crop plane's normal (up and out, +x)
+THUMB_TIP_DIR = (0.45, 0.10, 0.89)    # the distal part turns upwards
+THUMB_LENGTHS_MM = (10.0, 28.0, 34.0)  # straight past the plane, then Bezier control legs
+THUMB_RADII_MM = (9.5, 9.0, 8.0, 7.5)  # at root, plane crossing, bend, tip
+FINGER_ROOT_Z = 273.0       # finger axes start here, inside the palm dome
+FINGERS = (  # name, offset along the palm's major axis (mm), radius (mm), length (mm), splay (rad)
+    ("index", 26.0, 8.0, 75.0, 0.10),
+    ("middle", 9.0, 8.5, 82.0, 0.03),
+    ("ring", -8.5, 8.0, 76.0, -0.04),
+    ("little", -25.0, 7.0, 62.0, -0.12),
+)
+FINGER_FLEX = -0.08          # slight flexion towards -minor axis (rad)
+
+
+def smootherstep(x: np.ndarray) -> np.ndarray:
+    """C2 step: 0 for x <= 0, 1 for x >= 1, 6x^5 - 15x^4 + 10x^3 between."""
+    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
+    return x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+
+
+def body_profile(z_mm: np.ndarray) -> dict[str, np.ndarray]:
+    """Exact main-body section ellipses at heights z (any shape S), below Z_DOME_START.
+
+    Returns {"center_mm": S+(2,) world x, y; "a_mm", "b_mm": S, a >= b > 0; "theta_rad": S, the
+    direction of the a axis from +x about +z, in [0, pi)}.
+    """
+    z = np.asarray(z_mm, dtype=np.float64)
+    elbow = smootherstep((Z_WRIST - z) / ELBOW_TAPER_MM)
+    palm = smootherstep((z - Z_WRIST) / PALM_RISE_MM)
+    belly = np.exp(-(((z - Z_BELLY) / W_BELLY) ** 2))
+    a = A_WRIST + A_ELBOW_GAIN * elbow + A_BELLY * belly + A_PALM_GAIN * palm
+    b = B_WRIST + B_ELBOW_GAIN * elbow + B_BELLY * belly + B_PALM_GAIN * palm
+    theta = THETA_ELBOW + THETA_TWIST * smootherstep((z - TWIST_FROM) / TWIST_LENGTH)
+    cx = CX_LEAN * smootherstep((z - CX_LEAN_FROM) / CX_LEAN_LENGTH)
+    cy = CY_ELBOW + CY_SHIFT * smootherstep((z - CY_SHIFT_FROM) / CY_SHIFT_LENGTH)
+    return {"center_mm": np.stack([cx, cy], axis=-1), "a_mm": a, "b_mm": b, "theta_rad": theta}
+
+
+def dome_scale(z_mm: np.ndarray) -> np.ndarray:
+    """Factor (S,) on a and b: 1 below Z_DOME_START, a quarter ellipse down to 0 at Z_TOP."""
+    s = np.clip((np.asarray(z_mm, dtype=np.float64) - Z_DOME_START) / (Z_TOP - Z_DOME_START), 0.0, 1.0)
+    return np.sqrt(1.0 - s * s)
+
+
+def section(z_mm: np.ndarray) -> dict[str, np.ndarray]:
+    """Body section at any height in [Z_BOTTOM, Z_TOP]: body_profile with the dome applied."""
+    prof = body_profile(z_mm)
+    k = dome_scale(z_mm)
+    prof["a_mm"] = prof["a_mm"] * k
+    prof["b_mm"] = prof["b_mm"] * k
+    return prof
+
+
+def ellipse_points(prof: dict[str, np.ndarray], t_rad: np.ndarray) -> np.ndarray:
+    """Points (S..., T, 2) world x, y of sections ``prof`` (shape S) at eccentric angles t (T,)."""
+    t = np.asarray(t_rad, dtype=np.float64)
+    a, b, th = (prof[k][..., None] for k in ("a_mm", "b_mm", "theta_rad"))
+    u, v = a * np.cos(t), b * np.sin(t)
+    c, s = np.cos(th), np.sin(th)
+    return np.stack([u * c - v * s, u * s + v * c], axis=-1) + prof["center_mm"][..., None, :]
+
+
+def to_section_coords(points_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """World points (N, 3) -> (rho (N,), t (N,), section) with rho = 1 on the body surface.
+
+    rho is the normalised elliptic radius sqrt((u/a)^2 + (v/b)^2) of the point in its
+    height's section (local coordinates u along a, v along b); t = atan2(v/b, u/a) its
+    eccentric angle in (-pi, pi].  Heights outside [Z_BOTTOM, Z_TOP) use the nearest section.
+    """
+    p = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    prof = section(np.clip(p[:, 2], Z_BOTTOM, Z_TOP - 1e-3))
+    d = p[:, :2] - prof["center_mm"]
+    c, s = np.cos(prof["theta_rad"]), np.sin(prof["theta_rad"])
+    u = (d[:, 0] * c + d[:, 1] * s) / prof["a_mm"]
+    v = (-d[:, 0] * s + d[:, 1] * c) / prof["b_mm"]
+    return np.hypot(u, v), np.arctan2(v, u), prof
+
+
+def ground_truth_ellipses(heights_mm: np.ndarray = GT_HEIGHTS_MM) -> list[dict]:
+    """[{"height_mm", "center_mm": [x, y, z], "theta_rad" in [0, pi), "a_mm", "b_mm"}] (exact, analytic)."""
+    h = np.asarray(heights_mm, dtype=np.float64)
+    if np.any(h >= Z_DOME_START) or np.any(h < Z_BOTTOM):
+        raise ValueError("ground-truth heights must lie in the elliptic part of the body")
+    prof = body_profile(h)
+    theta = np.mod(prof["theta_rad"], np.pi)
+    assert np.all(prof["a_mm"] >= prof["b_mm"])
+    return [{"height_mm": float(h[i]),
+             "center_mm": [float(prof["center_mm"][i, 0]), float(prof["center_mm"][i, 1]), float(h[i])],
+             "theta_rad": float(theta[i]), "a_mm": float(prof["a_mm"][i]), "b_mm": float(prof["b_mm"][i])}
+            for i in range(len(h))]
+
+
+# --- meshes --------------------------------------------------------------------------
+def body_ring_heights() -> np.ndarray:
+    """(R,) ring heights: every multiple of RING_STEP_MM from Z_BOTTOM to Z_DOME_START, then the dome."""
+    n = int(round((Z_DOME_START - Z_BOTTOM) / RING_STEP_MM))
+    base = Z_BOTTOM + RING_STEP_MM * np.arange(n + 1)
+    phi = np.linspace(0.0, 0.5 * np.pi, N_DOME_RINGS + 2)[1:-1]  # dome rings, the top is a pole
+    dome = Z_DOME_START + (Z_TOP - Z_DOME_START) * np.sin(phi)
+    return np.concatenate([base, dome])
+
+
+def _grid_faces(n_rows: int, n_around: int, offset: int = 0) -> np.ndarray:
+    """Faces (2 n_around (n_rows-1), 3) joining consecutive closed rings of a (n_rows, n_around) grid.
+
+    Ring r runs counter-clockwise seen from the end of the last ring, so faces point outwards
+    when rows go along +axis and angles increase counter-clockwise about it.
+    """
+    r = np.arange(n_rows - 1)[:, None]
+    j = np.arange(n_around)[None, :]
+    v00 = offset + r * n_around + j
+    v01 = offset + r * n_around + (j + 1) % n_around
+    v10 = v00 + n_around
+    v11 = v01 + n_around
+    f = np.stack([np.stack([v00, v01, v11], -1), np.stack([v00, v11, v10], -1)], axis=2)
+    return f.reshape(-1, 3)
+
+
+def _cap_faces(ring_start: int, n_around: int, pole: int, upward: bool) -> np.ndarray:
+    """Fan (n_around, 3) closing a ring onto a pole vertex; ``upward``: the pole is past the last ring."""
+    j = np.arange(n_around)
+    a = ring_start + j
+    b = ring_start + (j + 1) % n_around
+    p = np.full(n_around, pole)
+    return np.stack([a, b, p], -1) if upward else np.stack([b, a, p], -1)
+
+
+def build_body_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """Main body: vertices (R*N_RING + 2, 3) mm, faces (F, 3), closed, outward-oriented.
+
+    Ring r (height body_ring_heights()[r]) holds vertices r*N_RING + j at eccentric angle
+    t_j = 2 pi j / N_RING of the section; then the bottom pole (centre at Z_BOTTOM) and the top pole.
+    """
+    z = body_ring_heights()
+    t = 2.0 * np.pi * np.arange(N_RING) / N_RING
+    prof = section(z)
+    xy = ellipse_points(prof, t)                                            # (R, N, 2)
+    rings = np.concatenate([xy, np.broadcast_to(z[:, None, None], (len(z), N_RING, 1))], axis=2)
+    top_center = body_profile(np.array([Z_TOP]))["center_mm"][0]
+    bottom_center = body_profile(np.array([Z_BOTTOM]))["center_mm"][0]
+    vertices = np.concatenate([rings.reshape(-1, 3), [[*bottom_center, Z_BOTTOM], [*top_center, Z_TOP]]])
+    n_ring_vertices = len(z) * N_RING
+    faces = np.concatenate([
+        _cap_faces(0, N_RING, n_ring_vertices, upward=False),
+        _grid_faces(len(z), N_RING),
+        _cap_faces((len(z) - 1) * N_RING, N_RING, n_ring_vertices + 1, upward=True),
+    ])
+    return vertices, faces
+
+
+def _frames(tangents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parallel-transport normals and binormals (K, 3) along unit tangents (K, 3)."""
+    k = len(tangents)
+    n = np.zeros((k, 3))
+    ref = np.array([0.0, 1.0, 0.0]) if abs(tangents[0, 1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    n[0] = np.cross(tangents[0], ref)
+    n[0] /= np.linalg.norm(n[0])
+    for i in range(1, k):
+        v = n[i - 1] - np.dot(n[i - 1], tangents[i]) * tangents[i]
+        n[i] = v / np.linalg.norm(v)
+    return n, np.cross(tangents, n)
+
+
+def tube_mesh(axis_mm: np.ndarray, radii_mm: np.ndarray, n_around: int = N_TUBE_AROUND,
+              cap_rings: int = TUBE_CAP_RINGS) -> tuple[np.ndarray, np.ndarray]:
+    """Closed tube around a polyline axis (K, 3) with radii (K,), hemispherical end caps.
+
+    Returns vertices (V, 3) mm and outward-oriented faces (F, 3).
+    """
+    axis = np.asarray(axis_mm, dtype=np.float64)
+    radii = np.asarray(radii_mm, dtype=np.float64)
+    tang = np.gradient(axis, axis=0)
+    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+    nrm, bin_ = _frames(tang)
+    # rings: start cap (pole side first), body, end cap
+    phi = np.linspace(0.0, 0.5 * np.pi, cap_rings + 1)[1:-1]          # cap ring angles from the pole
+    centers, us, vs, rs = [], [], [], []
+    for ph in phi:                                                      # start cap
+        centers.append(axis[0] - tang[0] * radii[0] * np.cos(ph))
+        us.append(nrm[0]), vs.append(bin_[0]), rs.append(radii[0] * np.sin(ph))
+    for i in range(len(axis)):
+        centers.append(axis[i]), us.append(nrm[i]), vs.append(bin_[i]), rs.append(radii[i])
+    for ph in phi[::-1]:                                                # end cap
+        centers.append(axis[-1] + tang[-1] * radii[-1] * np.cos(ph))
+        us.append(nrm[-1]), vs.append(bin_[-1]), rs.append(radii[-1] * np.sin(ph))
+    centers, us, vs, rs = map(np.asarray, (centers, us, vs, rs))
+    ang = 2.0 * np.pi * np.arange(n_around) / n_around
+    ring = (centers[:, None, :] + rs[:, None, None] * (np.cos(ang)[None, :, None] * us[:, None, :]
+                                                         + np.sin(ang)[None, :, None] * vs[:, None, :]))
+    n_rows = len(centers)
+    start_pole = axis[0] - tang[0] * radii[0]
+    end_pole = axis[-1] + tang[-1] * radii[-1]
+    vertices = np.concatenate([ring.reshape(-1, 3), [start_pole, end_pole]])
+    nv = n_rows * n_around
+    faces = np.concatenate([
+        _cap_faces(0, n_around, nv, upward=False),
+        _grid_faces(n_rows, n_around),
+        _cap_faces((n_rows - 1) * n_around, n_around, nv + 1, upward=True),
+    ])
+    return vertices, faces
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+def _bezier(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, n: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    return (1 - s) ** 2 * p0 + 2 * (1 - s) * s * p1 + s * s * p2
+
+
+def thumb_plane() -> tuple[np.ndarray, np.ndarray]:
+    """Point (3,) and unit normal (3,) of the thumb crop plane."""
+    plane = next(p for p in CROP["planes"] if p["name"] == "thumb")
+    return np.asarray(plane["point_mm"], float), _unit(plane["normal"])
+
+
+def thumb_axis() -> tuple[np.ndarray, np.ndarray]:
+    """Thumb axis (K, 3) and radii (K,), leaving the palm's +x face up and out.
+
+    The axis crosses the thumb crop plane at height THUMB_EXIT_Z, at the y of the body's +x
+    extreme there, along THUMB_DIR (the plane normal, so the tube's section by the plane is a
+    disc); it starts THUMB_DEPTH_MM back inside the palm, runs straight to THUMB_LENGTHS_MM[0]
+    past the plane, then bends upwards along a quadratic Bezier (C1 at the joint).
+    """
+    q0, n = thumb_plane()
+    d0 = _unit(THUMB_DIR)
+    prof = body_profile(np.array([THUMB_EXIT_Z]))
+    a, b, th = prof["a_mm"][0], prof["b_mm"][0], prof["theta_rad"][0]
+    t_ext = np.arctan2(-b * np.sin(th), a * np.cos(th))          # normal of the section along +x
+    y_ext = ellipse_points(prof, np.array([t_ext]))[0, 0, 1]
+    x_cross = q0[0] - (n[2] * (THUMB_EXIT_Z - q0[2]) + n[1] * (y_ext - q0[1])) / n[0]
+    cross = np.array([x_cross, y_ext, THUMB_EXIT_Z])
+    root = cross - THUMB_DEPTH_MM * d0
+    joint = cross + THUMB_LENGTHS_MM[0] * d0
+    ctrl = joint + THUMB_LENGTHS_MM[1] * d0
+    tip = ctrl + THUMB_LENGTHS_MM[2] * _unit(THUMB_TIP_DIR)
+    n_straight = TUBE_AXIS_SAMPLES // 3
+    straight = root + np.linspace(0.0, 1.0, n_straight)[:, None] * (joint - root)
+    curved = _bezier(joint, ctrl, tip, TUBE_AXIS_SAMPLES - n_straight + 1)[1:]
+    axis = np.concatenate([straight, curved])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(axis, axis=0), axis=1))])
+    knots = [0.0, THUMB_DEPTH_MM, arc[n_straight - 1] + 0.5 * (arc[-1] - arc[n_straight - 1]), arc[-1]]
+    radii = np.interp(arc, knots, THUMB_RADII_MM)
+    return axis, radii
+
+
+def finger_axes() -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """[(name, axis (K, 3), radii (K,))] for the four fingers, rooted at FINGER_ROOT_Z in the palm."""
+    prof = body_profile(np.array([FINGER_ROOT_Z]))
+    c = np.array([*prof["center_mm"][0], FINGER_ROOT_Z])
+    th = prof["theta_rad"][0]
+    major = np.array([np.cos(th), np.sin(th), 0.0])
+    minor = np.array([-np.sin(th), np.cos(th), 0.0])
+    up = np.array([0.0, 0.0, 1.0])
+    out = []
+    for name, offset, radius, length, splay in FINGERS:
+        root = c + offset * major
+        d = _unit(up * np.cos(splay) + major * np.sin(splay) + minor * FINGER_FLEX)
+        s = np.linspace(0.0, 1.0, TUBE_AXIS_SAMPLES)[:, None]
+        axis = root + s * length * d
+        radii = radius * (1.0 - 0.12 * s[:, 0])
+        out.append((name, axis, radii))
+    return out
+
+
+@dataclass(frozen=True)
+class ArmMesh:
+    """The whole arm as one triangle mesh plus the face/vertex ranges of its parts.
+
+    vertices: (V, 3) mm, world frame, already rounded to float32 (as saved in the PLY).
+    faces: (F, 3) int, outward CCW.  parts: name -> {"faces": [start, stop), "vertices": [start, stop)};
+    "body" comes first (faces [0, n_body)), then "thumb", then the fingers.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    parts: dict[str, dict[str, list[int]]]
+
+    def part(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Vertices (v, 3) and faces (f, 3) (re-indexed) of one part."""
+        fs, fe = self.parts[name]["faces"]
+        vs, ve = self.parts[name]["vertices"]
+        return self.vertices[vs:ve], self.faces[fs:fe] - vs
+
+
+def build_arm_mesh() -> ArmMesh:
+    """Body, thumb and fingers concatenated (each a closed submesh); vertices rounded to float32."""
+    pieces = [("body", *build_body_mesh()), ("thumb", *tube_mesh(*thumb_axis()))]
+    pieces += [(name, *tube_mesh(axis, radii)) for name, axis, radii in finger_axes()]
+    vertices, faces, parts = [], [], {}
+    nv = nf = 0
+    for name, v, f in pieces:
+        vertices.append(v)
+        faces.append(f + nv)
+        parts[name] = {"faces": [nf, nf + len(f)], "vertices": [nv, nv + len(v)]}
+        nv += len(v)
+        nf += len(f)
+    v = np.concatenate(vertices).astype(np.float32).astype(np.float64)
+    return ArmMesh(vertices=v, faces=np.concatenate(faces).astype(np.int64), parts=parts)
+
+
+# --- consistency with the crop ---------------------------------------------------------
+def _plane_distance(points_mm: np.ndarray, point: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    return (np.asarray(points_mm) - point) @ normal
+
+
+def crop_report(mesh: ArmMesh | None = None) -> dict[str, float]:
+    """Margins (mm) showing the crop removes thumb and fingers and keeps the body's GT bands.
+
+    * ``body_to_thumb_plane_max_mm_z<=242``: largest signed distance (positive = removed side) of the
+      body's section ellipses at z <= 242 from the thumb plane (must be < 0);
+    * ``thumb_outside_body_kept_side_count``: thumb vertices outside the body (rho > 1) on the kept
+      side of the thumb plane (must be 0); ``thumb_kept_side_max_rho``: their largest rho;
+    * ``finger_min_z_mm``: lowest finger vertex (must be above the fingers plane);
+    * ``body_sliver_depth_mm_z<=252``: deepest body point (along the normal) cut by the thumb plane
+      within the bands of the GT heights (z <= 252).
+    """
+    mesh = build_arm_mesh() if mesh is None else mesh
+    q, n = thumb_plane()
+    z = np.arange(CROP["base_mm"] - 2.0, 252.0 + 1e-9, 0.25)
+    pts = ellipse_points(body_profile(z), np.linspace(0, 2 * np.pi, 2048, endpoint=False))   # (Z, T, 2)
+    p3 = np.concatenate([pts, np.broadcast_to(z[:, None, None], pts.shape[:2] + (1,))], axis=2)
+    dist = _plane_distance(p3, q, n).max(axis=1)                                               # (Z,)
+    thumb_v, _ = mesh.part("thumb")
+    kept = _plane_distance(thumb_v, q, n) <= 0.0
+    rho, _, _ = to_section_coords(thumb_v[kept])
+    finger_z = np.concatenate([mesh.part(name)[0][:, 2] for name, *_ in FINGERS])
+    return {
+        "body_to_thumb_plane_max_mm_z<=242": float(dist[z <= 242.0].max()),
+        "body_sliver_depth_mm_z<=252": float(max(0.0, dist.max())),
+        "thumb_outside_body_kept_side_count": int(np.count_nonzero(rho > 1.0)),
+        "thumb_kept_side_max_rho": float(rho.max()) if len(rho) else 0.0,
+        "finger_min_z_mm": float(finger_z.min()),
+    }

@@ -1,0 +1,205 @@
+"""The fabrication stage end to end: 3MF (lib3mf strict and an independent reader), STLs,
+ticket, placement, determinism, tray refusal, patient label, CLI."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+
+from fabrication.stage import run_fabrication
+from fabrication.threemf import METADATA_NAMESPACE
+from pipeline.errors import InputError
+from test_fabrication_fixtures import CROP, CROP_NO_THUMB, thumb_cloud, write_inputs
+
+CORE = "{http://schemas.microsoft.com/3dmanufacturing/core/2015/02}"
+PROD = "{http://schemas.microsoft.com/3dmanufacturing/production/2015/06}"
+TRAY = (490.0, 390.0, 200.0)
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    return write_inputs(tmp_path_factory.mktemp("fab_in"), cloud=thumb_cloud())
+
+
+@pytest.fixture(scope="module")
+def run_a(inputs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fab_a")
+    ticket = run_fabrication(inputs["fold"], inputs["design"], inputs["points"], out, {}, crop=CROP)
+    return out, ticket
+
+
+@pytest.fixture(scope="module")
+def run_b(inputs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fab_b")
+    ticket = run_fabrication(inputs["fold"], inputs["design"], inputs["points"], out, {"render": False}, crop=CROP)
+    return out, ticket
+
+
+def _model(path) -> ET.Element:
+    with zipfile.ZipFile(path) as z:
+        return ET.fromstring(z.read("3D/3dmodel.model"))
+
+
+def test_outputs_written(run_a):
+    out, ticket = run_a
+    for name in ("orthosis.3mf", "ticket.json", "ticket.md", "panels_VeroWhitePlus.stl",
+                 "creases_Agilus30Black.stl", "render.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert (out / "render.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert ticket["runtime_to_3mf_s"] < 10.0                       # the issue's target
+
+
+def test_lib3mf_strict_read_back(run_a):
+    import lib3mf
+
+    out, ticket = run_a
+    wrapper = lib3mf.get_wrapper()
+    model = wrapper.CreateModel()
+    reader = model.QueryReader("3mf")
+    reader.SetStrictModeActive(True)
+    reader.ReadFromFile(str(out / "orthosis.3mf"))
+    assert reader.GetWarningCount() == 0
+    assert model.GetUnit() == lib3mf.ModelUnit.MilliMeter
+    meshes = model.GetMeshObjects()
+    names = {}
+    while meshes.MoveNext():
+        m = meshes.GetCurrentMeshObject()
+        assert m.IsManifoldAndOriented()
+        res, pid, has = m.GetObjectLevelProperty()
+        names[m.GetName()] = pid
+    assert names == {"panels (VeroWhitePlus)": 1, "creases (Agilus30Black)": 2}
+    assert ticket["readback"]["warnings"] == 0
+
+
+def test_independent_reader_xml_and_trimesh(run_a):
+    import trimesh
+
+    out, ticket = run_a
+    root = _model(out / "orthosis.3mf")
+    assert root.get("unit") == "millimeter"
+    groups = root.findall(f"{CORE}resources/{CORE}basematerials")
+    assert len(groups) == 1
+    bases = [(b.get("name"), b.get("displaycolor")) for b in groups[0].findall(f"{CORE}base")]
+    assert bases == [("VeroWhitePlus", "#F0F0EBFF"), ("Agilus30Black", "#2D2D2DFF")]
+    objects = root.findall(f"{CORE}resources/{CORE}object")
+    assert len(objects) == 2
+    by_mat = {}
+    for obj in objects:
+        assert obj.get("pid") == groups[0].get("id") and obj.get("type") == "model"
+        assert obj.get(f"{PROD}UUID")
+        by_mat[bases[int(obj.get("pindex"))][0]] = obj
+    rows = {r["material"]: r for r in ticket["materials"]}
+    for mat, obj in by_mat.items():
+        n_tri = len(obj.findall(f"{CORE}mesh/{CORE}triangles/{CORE}triangle"))
+        assert n_tri == rows[mat]["triangles"]
+    items = root.findall(f"{CORE}build/{CORE}item")
+    assert len(items) == 2 and root.find(f"{CORE}build").get(f"{PROD}UUID")
+    t = np.array([float(x) for x in items[0].get("transform").split()]).reshape(4, 3)
+    np.testing.assert_allclose(t[:3], np.eye(3), atol=1e-7)          # not rotated: the pattern fits as is
+    # metadata: design parameters and software version; the design's "case" never leaves the stage
+    meta = {m.get("name"): m.text for m in root.findall(f"{CORE}metadata")}
+    assert meta["Application"].startswith("orthosis ")
+    custom = {k.split(":", 1)[1]: v for k, v in meta.items() if ":" in k}
+    assert {"design_parameters", "design_metrics", "fabrication_parameters", "software_version"} <= set(custom)
+    assert json.loads(custom["design_parameters"])["polygon_degree"] == 5
+    assert "patient_label" not in custom
+    xml_text = zipfile.ZipFile(out / "orthosis.3mf").read("3D/3dmodel.model").decode()
+    assert "jane_doe" not in xml_text and METADATA_NAMESPACE in xml_text
+    # geometry through trimesh's own 3MF reader
+    scene = trimesh.load(out / "orthosis.3mf", file_type="3mf")
+    geoms = list(scene.geometry.values())
+    assert len(geoms) == 2 and all(g.is_watertight and g.is_winding_consistent for g in geoms)
+    vols = sorted(g.volume for g in geoms)
+    want = sorted(r["volume_mm3"] for r in ticket["materials"])
+    np.testing.assert_allclose(vols, want, rtol=1e-4)
+    lo, hi = scene.bounds
+    assert lo[2] == pytest.approx(0.0, abs=1e-4)
+    np.testing.assert_allclose(0.5 * (lo[:2] + hi[:2]), [TRAY[0] / 2, TRAY[1] / 2], atol=1e-3)
+    assert np.all(lo >= -1e-4) and np.all(hi <= np.array(TRAY) + 1e-4)
+
+
+def test_written_bodies_do_not_overlap(run_a):
+    """Independent of the stage's own check: reload the STLs and intersect them with manifold3d."""
+    import trimesh
+    from manifold3d import Manifold, Mesh
+
+    out, _ = run_a
+    solids = []
+    for name in ("panels_VeroWhitePlus.stl", "creases_Agilus30Black.stl"):
+        m = trimesh.load(out / name, process=True)       # merge STL's per-face vertices
+        assert m.is_watertight
+        solids.append(Manifold(Mesh(vert_properties=np.asarray(m.vertices, dtype=np.float32),
+                                    tri_verts=np.asarray(m.faces, dtype=np.uint32))))
+    a, b = solids
+    union = (a + b).volume()
+    assert (a ^ b).volume() <= 1e-6 * union
+    assert union == pytest.approx(a.volume() + b.volume(), rel=1e-6)
+
+
+def test_byte_identical_3mf(run_a, run_b):
+    assert (run_a[0] / "orthosis.3mf").read_bytes() == (run_b[0] / "orthosis.3mf").read_bytes()
+    assert run_a[1]["files"]["3mf"]["sha256"] == run_b[1]["files"]["3mf"]["sha256"]
+
+
+def test_ticket_contents(run_a):
+    out, ticket = run_a
+    t = json.loads((out / "ticket.json").read_text())
+    assert t["supports"]["needed"] is False
+    assert t["thumb_hole"]["cut"] is True and t["closure"]["kind"] == "holes" and t["closure"]["pairs"] == 6
+    assert t["fold_check"]["ok"] and t["fold_check"]["creases"] > 0
+    for r in t["materials"]:
+        assert r["mass_g_estimate"] == pytest.approx(r["volume_cm3"] * r["density_g_cm3"], abs=0.01)
+    assert "case" not in t["design"]["parameters"]
+    assert t["placement"]["bounds_min_mm"][2] == 0.0
+    md = (out / "ticket.md").read_text(encoding="utf-8")
+    assert "estimate" in md and "No support material is needed" in md and "Fold check" in md
+
+
+def test_no_thumb_hole_without_thumb_plane(inputs, run_b, tmp_path):
+    t = run_fabrication(inputs["fold"], inputs["design"], inputs["points"], tmp_path, {"render": False},
+                        crop=CROP_NO_THUMB)
+    assert t["thumb_hole"]["cut"] is False
+    assert t["embodiment"]["union_volume_mm3"] > run_b[1]["embodiment"]["union_volume_mm3"] + 1000.0
+
+
+def test_part_too_big_for_the_tray_is_refused(inputs, tmp_path):
+    opts = {"render": False, "printer": {"tray_mm": [200, 150, 200]}}
+    with pytest.raises(InputError, match=r"extent 4\d\d\.\d x 2\d\d\.\d x 3\.0 mm does not fit .* tray 200 x 150 x 200 mm"):
+        run_fabrication(inputs["fold"], inputs["design"], None, tmp_path, opts, crop=CROP_NO_THUMB)
+    assert not (tmp_path / "orthosis.3mf").exists()
+
+
+def test_part_rotated_to_fit_a_narrow_tray(inputs, tmp_path):
+    opts = {"render": False, "printer": {"name": "narrow", "tray_mm": [300, 480, 100], "margin_mm": 5}}
+    t = run_fabrication(inputs["fold"], inputs["design"], None, tmp_path, opts, crop=CROP_NO_THUMB)
+    assert t["placement"]["rotation_deg"] != 0.0
+    assert t["readback"]["warnings"] == 0
+    lo, hi = np.array(t["readback"]["placed_bounds_mm"])
+    assert np.all(lo >= [5 - 1e-3, 5 - 1e-3, -1e-6]) and np.all(hi <= [295 + 1e-3, 475 + 1e-3, 100])
+
+
+def test_patient_label_only_when_configured(inputs, tmp_path):
+    t = run_fabrication(inputs["fold"], inputs["design"], None, tmp_path,
+                        {"render": False, "patient_label": "trial 7, left arm", "closure": {"kind": "slots",
+                                                                                      "slot_length_mm": 12}},
+                        crop=CROP_NO_THUMB)
+    assert t["patient_label"] == "trial 7, left arm" and t["closure"]["kind"] == "slots"
+    meta = {m.get("name"): m.text for m in _model(tmp_path / "orthosis.3mf").findall(f"{CORE}metadata")}
+    assert any(k.endswith(":patient_label") and v == "trial 7, left arm" for k, v in meta.items())
+
+
+def test_cli_in_process(inputs, tmp_path, capsys):
+    from pipeline.cli import main
+
+    args = ["fabricate", "--fold", str(inputs["fold"]), "--design", str(inputs["design"]),
+            "--out-dir", str(tmp_path), "--options", json.dumps({"render": False, "thickness_mm": 2.5}),
+            "--crop", json.dumps(CROP_NO_THUMB)]
+    assert main(args) == 0
+    ticket = json.loads((tmp_path / "ticket.json").read_text())
+    assert ticket["placement"]["extent_mm"][2] == pytest.approx(2.5)
+    assert main(args[:-4] + ["--options", json.dumps({"colour": 1})]) == 2
+    assert "unknown key" in capsys.readouterr().err

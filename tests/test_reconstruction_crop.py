@@ -1,0 +1,112 @@
+"""Cleaning (board/table plane, outliers, detached clusters) and cropping (base, planes, figure)."""
+
+import numpy as np
+import pytest
+
+from pipeline.errors import InputError
+from pipeline.io import read_points_ply, write_points_ply
+from reconstruction.clean import clean_cloud, fit_support_plane
+from reconstruction.cli_crop import crop_cloud
+from reconstruction.crop import crop_mask
+from reconstruction.options import CropOptions
+
+
+def _scene(seed=0, tilt_deg=0.0):
+    """Board (300x200 mm grid at z=0, optionally tilted), an elliptic arm 0..280 mm, 200 stray points
+    and a detached blob.  Returns points (N,3) and labels: 0 board, 1 arm, 2 stray, 3 blob."""
+    rng = np.random.default_rng(seed)
+    gx, gy = np.meshgrid(np.arange(-150, 150, 1.5), np.arange(-100, 100, 1.5))
+    board = np.c_[gx.ravel(), gy.ravel(), rng.normal(0, 0.3, gx.size)]
+    t = rng.uniform(0, 2 * np.pi, 60000)
+    z = rng.uniform(0, 280, 60000)
+    arm = np.c_[30 * np.cos(t), 25 * np.sin(t), z] + rng.normal(0, 0.3, (60000, 3))
+    stray = rng.uniform([-150, -100, 0], [150, 100, 300], (200, 3))
+    blob = rng.normal([120, 80, 40], 5, (2000, 3))
+    pts = np.vstack([board, arm, stray, blob])
+    labels = np.r_[np.zeros(len(board)), np.ones(len(arm)), np.full(200, 2), np.full(2000, 3)].astype(int)
+    if tilt_deg:
+        a = np.radians(tilt_deg)
+        rot = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+        pts = pts @ rot.T + [0, 0, 7.0]
+    return pts, labels
+
+
+@pytest.mark.parametrize("tilt", [0.0, 8.0])
+def test_clean_removes_board_outliers_and_detached_clusters(tilt):
+    pts, labels = _scene(tilt_deg=tilt)
+    res = clean_cloud(pts)
+    assert res.plane is not None
+    assert np.degrees(np.arccos(res.plane[2])) == pytest.approx(tilt, abs=0.5)
+    assert not res.keep[labels == 0].any()                    # board gone
+    assert not res.keep[labels == 3].any()                    # detached blob gone
+    assert res.keep[labels == 2].mean() < 0.1                 # stray points mostly gone
+    arm_above = (labels == 1) & (pts @ res.plane[:3] + res.plane[3] > 5.0)
+    assert res.keep[arm_above].mean() > 0.97                  # the arm stays
+    assert np.array_equal(clean_cloud(pts).keep, res.keep)    # deterministic
+
+
+def test_clean_without_a_table_keeps_the_arm():
+    pts, labels = _scene()
+    arm = pts[labels == 1]
+    res = clean_cloud(arm)
+    assert res.plane is None or res.keep.mean() > 0.95
+    assert res.keep.mean() > 0.95
+
+
+def test_support_plane_ignores_a_vertical_wall():
+    rng = np.random.default_rng(1)
+    wall = np.c_[rng.uniform(-100, 100, 20000), np.full(20000, 150.0), rng.uniform(0, 300, 20000)]
+    assert fit_support_plane(wall) is None
+
+
+def test_crop_base_and_planes_semantics():
+    pts = np.array([[0, 0, 10], [0, 0, 40], [0, 0, 270], [40, 0, 240], [-40, 0, 240], [0, 0, 100.0]])
+    opts = CropOptions.from_dict({"base_mm": 30, "planes": [
+        {"name": "fingers", "point_mm": [0, 0, 262], "normal": [0, 0, 2]},
+        {"name": "thumb", "point_mm": [30, 0, 232], "normal": [0.8, 0, 0.6]}]})
+    assert opts.planes[0].normal == (0.0, 0.0, 1.0)
+    np.testing.assert_array_equal(crop_mask(pts, opts), [False, True, False, False, True, True])
+    assert crop_mask(pts, CropOptions.from_dict({})).tolist() == [False, True, True, True, True, True]
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"planes": [{"name": "a", "point_mm": [0, 0], "normal": [0, 0, 1]}]}, r"crop.planes\[0\].point_mm"),
+    ({"planes": [{"name": "a", "point_mm": [0, 0, 0], "normal": [0, 0, 0]}]}, "non-zero vector"),
+    ({"planes": [{"name": str(k), "point_mm": [0, 0, 0], "normal": [0, 0, 1]} for k in range(4)]}, "zero to three"),
+    ({"base": 3}, "crop.base: unknown key"),
+])
+def test_crop_option_errors(bad, match):
+    with pytest.raises(InputError, match=match):
+        CropOptions.from_dict(bad)
+
+
+def test_crop_cli_writes_cloud_and_figure(tmp_path):
+    pts, labels = _scene()
+    colors = np.full((len(pts), 3), 90, np.uint8)
+    src = tmp_path / "points.ply"
+    write_points_ply(src, pts, colors)
+    opts = CropOptions.from_dict({"base_mm": 30, "planes": [
+        {"name": "fingers", "point_mm": [0, 0, 262], "normal": [0, 0, 1]}]})
+    counts = crop_cloud(src, tmp_path / "cropped.ply", opts, tmp_path / "fig" / "crop.png")
+    out = read_points_ply(tmp_path / "cropped.ply")
+    assert len(out["points"]) == counts["cropped"]
+    assert out["points"][:, 2].min() >= 30 and out["points"][:, 2].max() <= 262
+    assert (out["colors"] == 90).all()
+    assert (tmp_path / "fig" / "crop.png").stat().st_size > 10_000
+
+
+def test_crop_that_removes_everything_fails_without_outputs(tmp_path):
+    pts, _ = _scene()
+    src = tmp_path / "points.ply"
+    write_points_ply(src, pts)
+    with pytest.raises(InputError, match="no points .* remain"):
+        crop_cloud(src, tmp_path / "cropped.ply", CropOptions.from_dict({"base_mm": 500}), tmp_path / "crop.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["points.ply"]
+
+
+def test_crop_cli_bad_points_file(tmp_path):
+    from pipeline.cli import main
+
+    rc = main(["crop", "--points", str(tmp_path / "missing.ply"), "--out", str(tmp_path / "c.ply"),
+               "--crop", "{}"])
+    assert rc == 2 and not (tmp_path / "c.ply").exists()

@@ -1,0 +1,78 @@
+"""The Table 1 grid: subset counts, canonical order, sharding, options."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from design.sweep_grid import SweepGrid, SweepOptions, enumerate_subsets
+from pipeline.errors import InputError
+
+E_HEIGHTS = np.arange(30.0, 250.1, 5.0)   # the paper's E: 45 ellipses every 5 mm
+
+
+def brute_force(h, zeta, gap):
+    m = len(h)
+    return [c for c in itertools.combinations(range(m), zeta)
+            if c[0] == 0 and c[-1] == m - 1 and all(h[c[k + 1]] - h[c[k]] >= gap - 1e-9 for k in range(zeta - 1))]
+
+
+def test_table1_counts_match_the_paper():
+    grid = SweepGrid(E_HEIGHTS, SweepOptions())
+    counts = grid.counts()
+    assert counts["subsets_per_zeta"] == {"5": 1771, "6": 3060, "7": 1287, "8": 28}
+    assert counts["subsets"] == 6146
+    assert grid.n_designs == counts["designs"] == 36876
+
+
+@pytest.mark.parametrize("heights", [np.arange(30.0, 141.0, 5.0),
+                                     np.array([30, 35, 45, 50, 60, 62.5, 70, 90, 95, 120, 125, 150.0])])
+def test_subsets_equal_brute_force_in_lexicographic_order(heights):
+    for zeta in range(2, 7):
+        got = enumerate_subsets(heights, zeta, 30.0)
+        want = brute_force(heights, zeta, 30.0)
+        assert got.tolist() == [list(c) for c in want]
+
+
+def test_gap_tolerates_float_noise():
+    h = np.array([30.0, 59.9999999999, 90.0])
+    assert enumerate_subsets(h, 3, 30.0).tolist() == [[0, 1, 2]]
+
+
+def test_canonical_order_and_design_lookup():
+    opts = SweepOptions(cuts=(6, 5), polygon_degrees=(7, 5), weights=((10, 1), (1, 1)))
+    grid = SweepGrid(np.arange(30.0, 181.0, 5.0), opts)
+    specs = [grid.design(k) for k in range(grid.n_designs)]
+    keys = [(s.zeta, s.subset_idx, s.polygon_degree) for s in specs]
+    assert keys == sorted(keys)                            # by zeta, subset, n ...
+    assert [s.weights for s in specs[:2]] == [(10.0, 1.0), (1.0, 1.0)]   # ... then w in config order
+    assert all(s.heights_mm[0] == 30 and s.heights_mm[-1] == 180 for s in specs)
+    assert {s.zeta for s in specs} == {5, 6}
+    with pytest.raises(IndexError):
+        grid.design(grid.n_designs)
+
+
+def test_shards_partition_the_grid_by_k_mod_shards():
+    grid = SweepGrid(E_HEIGHTS, SweepOptions(limit=1000))
+    parts = [grid.shard_ids(i, 7) for i in range(7)]
+    assert np.array_equal(np.sort(np.concatenate(parts)), np.arange(1000))
+    assert all(np.all(p % 7 == i) for i, p in enumerate(parts))
+    assert len(SweepGrid(E_HEIGHTS, SweepOptions(limit=3)).shard_ids(5, 8)) == 0   # an empty shard is fine
+    with pytest.raises(InputError):
+        grid.shard_ids(7, 7)
+
+
+def test_options_from_dict_roundtrip_and_errors():
+    d = {"cuts": [5, 6], "min_gap_mm": 30, "polygon_degrees": [5], "weights": [[1, 1]], "shards": 4,
+         "limit": None, "tol_length_mm": 20, "tol_developability_deg": 1, "score": {"twist_deg": {"weight": 2}}}
+    opts = SweepOptions.from_dict(d)
+    assert opts.score["twist_deg"] == {"weight": 2.0, "scale": 10.0}       # partial entries keep defaults
+    assert opts.score["spacing_cv"]["weight"] == 1.0
+    assert SweepOptions.from_dict(opts.to_dict()) == opts
+    for bad in ({"cutz": [5]}, {"cuts": [1]}, {"weights": [[1, 2, 3]]}, {"shards": 0},
+                {"score": {"nope": {"weight": 1}}}, {"score": {"twist_deg": {"weight": -1}}},
+                {"score": {"twist_deg": {"scale": 0}}}, {"min_gap_mm": "x"}):
+        with pytest.raises(InputError):
+            SweepOptions.from_dict(d | bad)
