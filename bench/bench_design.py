@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from design import GAP_MARGIN_RAD, GAP_MIN_RAD  # noqa: E402
+from design.tolerances import GAP_MARGIN_RAD, GAP_MIN_RAD  # noqa: E402
 from design import yoshimura as yo  # noqa: E402
 from design.ellipse_set import EllipseSet, demo_forearm  # noqa: E402
 from design.optimize import DesignOptions, evaluate_metrics, initial_guess, optimize_design  # noqa: E402

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from design import HEIGHT_MATCH_MM
+from design.tolerances import HEIGHT_MATCH_MM
 from pipeline.errors import InputError
 
 _REQUIRED = ("height_mm", "center_mm", "theta_rad", "a_mm", "b_mm")

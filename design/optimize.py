@@ -25,15 +25,20 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
+from types import SimpleNamespace
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
-from design import (GAP_MARGIN_RAD, GAP_MIN_RAD, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR, PENALTY, SIN_MIN, SOLVER_FTOL,
-                    SOLVER_GTOL, SOLVER_XTOL_RAD)
+from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR, PENALTY,
+                               SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD)
 from design import yoshimura as yo
 from pipeline.errors import InputError
 
 RAD2DEG = 180.0 / math.pi
+LENGTH_REACH = 1.5      # sides shorter than this times tol_L are linearised (the others cannot reach it in a step)
+MAX_INNER = 6
 
 
 @dataclass(frozen=True)
@@ -139,42 +144,20 @@ class _Problem:
     def __init__(self, rings, opts: DesignOptions, penalty: float = PENALTY):
         self.zeta, self.n = zeta, n = len(rings), int(opts.polygon_degree)
         self.N = N = zeta * n
-        topo = yo.topology(zeta, n)
+        self.__dict__.update(_static(zeta, n).__dict__)      # index arrays shared by all designs of (ζ, n)
         rep = lambda v: np.repeat(np.asarray(v, dtype=np.float64), n)  # noqa: E731
         self.a, self.b = rep(rings.a_mm), rep(rings.b_mm)
         self.ct, self.st = rep(np.cos(rings.theta_rad)), rep(np.sin(rings.theta_rad))
         self.cx, self.cy = rep(rings.center_mm[:, 0]), rep(rings.center_mm[:, 1])
         cz = rep(rings.center_mm[:, 2])
-        self.vid = vid = np.arange(N)
-        self.nxt = (vid // n) * n + (vid % n + 1) % n          # P_{c,i+1}
-        self.prv = (vid // n) * n + (vid % n - 1) % n          # P_{c,i-1}
-        self.nn = self.nxt[self.nxt]
-        self.wrap = np.where(vid % n == n - 1, 2.0 * np.pi, 0.0)  # gap n-1 closes through 2 pi
-        self.ring_of = vid // n
         self.wL = penalty * float(opts.weights[0])
         self.wD = penalty * float(opts.weights[1])
         self.tol_len = float(opts.tol_length_mm)
         self.tol_dev = float(opts.tol_developability_deg)
-        # Corners (face, k) at inner vertices: their angles sum to the 2 pi of
-        # Eq. 10d.  v = corner vertex, p, q = the face's other two vertices.
-        faces = topo.faces
-        v, p, q = faces.ravel(), np.roll(faces, -1, axis=1).ravel(), np.roll(faces, -2, axis=1).ravel()
-        inner_row = np.full(N, -1)
-        inner_row[topo.inner] = np.arange(len(topo.inner))
-        keep = inner_row[v] >= 0
-        self.cv, self.cp, self.cq = v[keep], p[keep], q[keep]
-        self.crow = inner_row[self.cv]
-        self.n_inner = len(topo.inner)
         self.e1z, self.e2z = cz[self.cp] - cz[self.cv], cz[self.cq] - cz[self.cv]   # rings are planar
-        # Jacobian column of each of a corner angle's 6 phi-derivatives: vertex u
-        # depends on phi_u ("self") and phi_nxt(u) ("next").
-        cols = np.stack([self.cv, self.nxt[self.cv], self.cp, self.nxt[self.cp], self.cq, self.nxt[self.cq]], axis=1)
-        self.cflat = (self.crow[:, None] * N + cols).ravel()
-        coords = np.stack([2 * self.cv, 2 * self.cv + 1, 2 * self.cp, 2 * self.cp + 1, 2 * self.cq, 2 * self.cq + 1], 1)
-        self.gp_flat = coords.ravel()                                             # (corner, 6) -> 2N
-        self.hp_flat = (coords[:, :, None] * (2 * N) + coords[:, None, :]).ravel()  # (corner, 6, 6) -> 2N x 2N
         self._six = np.empty((len(self.cv), 6))
         self._last = None
+        self.rows_l = np.zeros(0, dtype=np.int64)
 
     def values(self, x: np.ndarray):
         """(r_A (ζ,), L (N,) mm, d (n_inner,) deg) at x; keeps intermediates for derivatives()."""
@@ -208,7 +191,7 @@ class _Problem:
 
     def derivatives(self):
         """At the last values() point: J_A (ζ, N), H_A = sum_c r_A,c hess(r_A,c) (N, N),
-        dL/dphi (N, N) mm/rad and dd/dphi (n_inner, N) deg/rad."""
+        dL/dphi (k, N) mm/rad for the k sides in reach (self.rows_l) and dd/dphi (n_inner, N) deg/rad."""
         lx, ly, sm, cm, sec, th, r_area, ex, ey, L, e1x, e1y, e2x, e2y, sn, cs = self._last
         zeta, N = self.zeta, self.N
         ct, st, vid, nxt, prv = self.ct, self.st, self.vid, self.nxt, self.prv
@@ -232,13 +215,19 @@ class _Problem:
         H_area[vid, vid] = k + k[prv]
         H_area[vid, nxt] = -k
         H_area[nxt, vid] = -k
-        # sides: L_u = |P_nxt(u) - P_u|
+        # sides: L_u = |P_nxt(u) - P_u|, only for the sides within reach of the
+        # tolerance (L < 1.5 tol_L): the others cannot switch the hinge on in a step
         inv_L = 1.0 / np.maximum(L, SIN_MIN)
         ux, uy = ex * inv_L, ey * inv_L
-        dL = np.zeros((N, N))
-        dL[vid, vid] = -(ux * dsx + uy * dsy)
-        dL[vid, nxt] = ux * (dsx[nxt] - dnx) + uy * (dsy[nxt] - dny)
-        dL[vid, self.nn] = ux * dnx[nxt] + uy * dny[nxt]
+        rows = np.flatnonzero(L < LENGTH_REACH * self.tol_len)
+        dL = np.zeros((len(rows), N))
+        if len(rows):
+            k = np.arange(len(rows))
+            nr = nxt[rows]
+            dL[k, rows] = -(ux[rows] * dsx[rows] + uy[rows] * dsy[rows])
+            dL[k, nr] = ux[rows] * (dsx[nr] - dnx[rows]) + uy[rows] * (dsy[nr] - dny[rows])
+            dL[k, nxt[nr]] = ux[rows] * dnx[nr] + uy[rows] * dny[nr]
+        self.rows_l = rows
         # corner angle alpha = atan2(|e1 x e2|, e1.e2), e1 = p - v, e2 = q - v:
         # d alpha/dp = -(u2 - cos u1) / (l1 sin), d alpha/dq = -(u1 - cos u2) / (l2 sin)
         e1z, e2z = self.e1z, self.e2z
@@ -259,94 +248,39 @@ class _Problem:
         six[:, 4] = gqx * dsx[cq] + gqy * dsy[cq]
         six[:, 5] = gqx * dnx[cq] + gqy * dny[cq]
         dS = np.bincount(self.cflat, six.ravel(), minlength=self.n_inner * N).reshape(self.n_inner, N)
-        self._last_d = (dsx, dsy, dnx, dny, gpx, gpy, gqx, gqy, l1s, l2s, inv_sn, ux, uy, inv_L)
         return J_area, H_area, dL, (-RAD2DEG) * dS
 
-    def curvature(self, w_dev: np.ndarray, w_len: np.ndarray) -> np.ndarray:
-        """sum_v w_dev[v] hess(d_v) + sum_u w_len[u] hess(L_u) (N, N), at the last derivatives() point.
 
-        The second-order part of the penalty's Hessian that Gauss-Newton drops;
-        at a solution on the constraint boundary it is the multipliers times the
-        constraint Hessians, which bends the feasible valley.  Exact: Hessians in
-        the vertex coordinates (2N,) are accumulated first, then mapped through
-        P(phi) by the chain rule (each vertex depends on two angles).
-        """
-        lx, ly, sm, cm, sec, th, r_area, ex, ey, L, e1x, e1y, e2x, e2y, sn, cs = self._last
-        dsx, dsy, dnx, dny, gpx, gpy, gqx, gqy, l1s, l2s, inv_sn, ux, uy, inv_L = self._last_d
-        N, M = self.N, 2 * self.N
-        HP = np.zeros(M * M)
-        GP = np.zeros(M)
-        wd = (-RAD2DEG * w_dev)[self.crow]                                # d = (2 pi - S) deg
-        if np.any(wd != 0.0):
-            e1z, e2z = self.e1z, self.e2z
-            crx, cry, crz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
-            inv_s = inv_sn
-            a1, a2 = cs / l1s, cs / l2s
-            e1, e2 = np.stack([e1x, e1y], 1), np.stack([e2x, e2y], 1)                # (K, 2)
-            G1, G2 = np.stack([gpx, gpy], 1), np.stack([gqx, gqy], 1)               # d alpha / d e1, d e2
-            sig1 = np.stack([e2y * crz - e2z * cry, e2z * crx - e2x * crz], 1) * inv_s[:, None]   # d|n|/d e1
-            sig2 = np.stack([cry * e1z - crz * e1y, crz * e1x - crx * e1z], 1) * inv_s[:, None]   # d|n|/d e2
-            da11 = e2 / l1s[:, None] - (2.0 * cs / (l1s * l1s))[:, None] * e1          # d a1 / d e1
-            da12 = e1 / l1s[:, None]                                                 # d a1 / d e2
-            da22 = e1 / l2s[:, None] - (2.0 * cs / (l2s * l2s))[:, None] * e2
-            da21 = e2 / l2s[:, None]
-            out = lambda u, v: u[:, :, None] * v[:, None, :]  # noqa: E731
-            I2, inv = np.eye(2)[None], inv_s[:, None, None]
-            # d/d e of G1 = (a1 e1 - e2) / |n|, G2 = (a2 e2 - e1) / |n|
-            H11 = (out(e1, da11) + a1[:, None, None] * I2 - out(G1, sig1)) * inv
-            H12 = (out(e1, da12) - I2 - out(G1, sig2)) * inv
-            H22 = (out(e2, da22) + a2[:, None, None] * I2 - out(G2, sig2)) * inv
-            H11 = 0.5 * (H11 + H11.transpose(0, 2, 1))
-            H22 = 0.5 * (H22 + H22.transpose(0, 2, 1))
-            H21 = H12.transpose(0, 2, 1)
-            # vertex blocks (v, p, q) from e1 = p - v, e2 = q - v
-            Hv = np.concatenate([
-                np.concatenate([H11 + H12 + H21 + H22, -(H11 + H21), -(H12 + H22)], 2),
-                np.concatenate([-(H11 + H12), H11, H12], 2),
-                np.concatenate([-(H21 + H22), H21, H22], 2)], 1)                      # (K, 6, 6)
-            HP += np.bincount(self.hp_flat, (Hv * wd[:, None, None]).ravel(), minlength=M * M)
-            gv = np.concatenate([-(G1 + G2), G1, G2], 1) * wd[:, None]                 # (K, 6)
-            GP += np.bincount(self.gp_flat, gv.ravel(), minlength=M)
-        keep = np.flatnonzero(w_len != 0.0)
-        if len(keep):
-            w = w_len[keep]
-            hx, hy, il = ux[keep], uy[keep], inv_L[keep]
-            He = np.stack([np.stack([1 - hx * hx, -hx * hy], 1), np.stack([-hx * hy, 1 - hy * hy], 1)], 1) * (il * w)[:, None, None]
-            Hl = np.concatenate([np.concatenate([He, -He], 2), np.concatenate([-He, He], 2)], 1)   # (k, 4, 4)
-            u, v = self.vid[keep], self.nxt[keep]
-            coords = np.stack([2 * u, 2 * u + 1, 2 * v, 2 * v + 1], 1)
-            HP += np.bincount((coords[:, :, None] * M + coords[:, None, :]).ravel(), Hl.ravel(), minlength=M * M)
-            GP += np.bincount(coords.ravel(), (np.stack([-hx, -hy, hx, hy], 1) * w[:, None]).ravel(), minlength=M)
-        # chain rule: J^T HP J + sum_u GP_u . hess_phi(P_u)
-        J = np.zeros((M, N))
-        vid, nxt = self.vid, self.nxt
-        J[2 * vid, vid], J[2 * vid, nxt] = dsx, dnx
-        J[2 * vid + 1, vid], J[2 * vid + 1, nxt] = dsy, dny
-        H = J.T @ HP.reshape(M, M) @ J
-        # hess of P' in (m, h): P_mm = -P', P_mh = (dP'/dm) tan h, P_hh = P' (tan^2 h + sec^2 h);
-        # phi_u: (dm, dh) = (1/2, -1/2), phi_nxt: (1/2, 1/2).  Contract with GP in world then rotate.
-        gx, gy = GP[0::2], GP[1::2]
-        glx, gly = self.ct * gx + self.st * gy, -self.st * gx + self.ct * gy      # GP in the ellipse frame
-        dmx, dmy = -self.a * sm * sec, self.b * cm * sec
-        t2 = th * th + sec * sec
-        pmm = -(glx * lx + gly * ly)
-        pmh = (glx * dmx + gly * dmy) * th
-        phh = (glx * lx + gly * ly) * t2
-        H[vid, vid] += 0.25 * (pmm - 2.0 * pmh + phh)
-        H[nxt, nxt] += 0.25 * (pmm + 2.0 * pmh + phh)
-        off = 0.25 * (pmm - phh)
-        H[vid, nxt] += off
-        H[nxt, vid] += off
-        return H
-
-    def gradient_parts(self, vals, ders):
-        """Cost gradient (N,) and the hinge values (length (N,), signed developability (n_inner,))."""
-        r_area, L, d = vals
-        J_area, _, dL, B = ders
-        hl = np.maximum(0.0, self.tol_len - L)
-        hd = np.maximum(0.0, d - self.tol_dev) - np.maximum(0.0, -d - self.tol_dev)
-        g = J_area.T @ r_area - self.wL ** 2 * (dL.T @ hl) + self.wD ** 2 * (B.T @ hd)
-        return g, hl, hd
+@lru_cache(maxsize=32)
+def _static(zeta: int, n: int) -> SimpleNamespace:
+    """Index arrays of the penalised problem that depend on (ζ, n) only (read-only, cached)."""
+    N = zeta * n
+    topo = yo.topology(zeta, n)
+    vid = np.arange(N)
+    nxt = (vid // n) * n + (vid % n + 1) % n          # P_{c,i+1}
+    prv = (vid // n) * n + (vid % n - 1) % n          # P_{c,i-1}
+    # Corners (face, k) at inner vertices: their angles sum to the 2 pi of
+    # Eq. 10d.  v = corner vertex, p, q = the face's other two vertices.
+    faces = topo.faces
+    v, p, q = faces.ravel(), np.roll(faces, -1, axis=1).ravel(), np.roll(faces, -2, axis=1).ravel()
+    inner_row = np.full(N, -1)
+    inner_row[topo.inner] = np.arange(len(topo.inner))
+    keep = inner_row[v] >= 0
+    cv, cp, cq = v[keep], p[keep], q[keep]
+    crow = inner_row[cv]
+    # Jacobian column of each of a corner angle's 6 phi-derivatives: vertex u
+    # depends on phi_u ("self") and phi_nxt(u) ("next").
+    cols = np.stack([cv, nxt[cv], cp, nxt[cp], cq, nxt[cq]], axis=1)
+    ns = SimpleNamespace(
+        vid=vid, nxt=nxt, prv=prv, nn=nxt[nxt], ring_of=vid // n,
+        wrap=np.where(vid % n == n - 1, 2.0 * np.pi, 0.0),      # gap n-1 closes through 2 pi
+        cv=cv, cp=cp, cq=cq, crow=crow, n_inner=len(topo.inner),
+        cflat=(crow[:, None] * N + cols).ravel(),
+    )
+    for val in ns.__dict__.values():
+        if isinstance(val, np.ndarray):
+            val.setflags(write=False)
+    return ns
 
 
 def _valid(x: np.ndarray, prob: _Problem) -> bool:
@@ -360,103 +294,129 @@ class _Model:
     q(s) = c0 + g0.s + 1/2 s^T H0 s + 1/2 wL^2 sum max(0, vl0 + A s)^2
            + 1/2 wD^2 sum max(0, |d0 + B s| - tol_F)^2,
 
-    H0 = J_A^T J_A + H_A + Q, Q a quasi-Newton estimate of the constraints'
-    curvature (see _solve).  Because the hinges act on the linearised L and d,
-    a step sees the constraints it would switch on (plain Gauss-Newton on hinge
-    residuals does not, and crawls).
+    H0 = J_A^T J_A + H_A (A = -dL/dphi, B = dd/dphi).  Because the hinges act on
+    the linearised L and d, a step sees the constraints it would switch on
+    (plain Gauss-Newton on the hinge residuals does not, and crawls); the last
+    step's active sets warm-start the next model.
     """
 
-    def __init__(self, prob: _Problem, vals, ders, Q: np.ndarray):
+    def __init__(self, prob: _Problem, vals, ders, sets=None):
         self.prob = prob
         r_area, L, self.d0 = vals
         J_area, H_area, dL, self.B = ders
-        self.H0 = J_area.T @ J_area + H_area + Q
+        self.H0 = J_area.T @ J_area + H_area
         self.g0 = J_area.T @ r_area
         self.c0 = 0.5 * float(r_area @ r_area)
-        self.vl0, self.A = prob.tol_len - L, -dL
-        # only sides within reach can switch on: skips most of the length rows
-        self.rows_l = np.flatnonzero(self.vl0 > -0.5 * prob.tol_len)
-        self.Al, self.vl0r = self.A[self.rows_l], self.vl0[self.rows_l]
+        # only the sides within reach can switch their hinge on (Problem.derivatives)
+        self.rows_l = prob.rows_l
+        self.Al, self.vl0r = -dL, prob.tol_len - L[self.rows_l]
+        self.sets = sets   # active developability sets of the last step: the warm start
+        self.has_l = len(self.rows_l) > 0
+        self.q0 = self.value(np.zeros_like(self.g0))
+        self.q_last = self.q0   # q at the step minimise() returned last
 
     def value(self, s: np.ndarray) -> float:
         p = self.prob
-        vl = np.maximum(0.0, self.vl0r + self.Al @ s)
         vd = np.maximum(0.0, np.abs(self.d0 + self.B @ s) - p.tol_dev)
-        return (self.c0 + float(self.g0 @ s) + 0.5 * float(s @ (self.H0 @ s))
-                + 0.5 * p.wL ** 2 * float(vl @ vl) + 0.5 * p.wD ** 2 * float(vd @ vd))
+        q = self.c0 + float(self.g0 @ s) + 0.5 * float(s @ (self.H0 @ s)) + 0.5 * p.wD ** 2 * float(vd @ vd)
+        if self.has_l:
+            vl = np.maximum(0.0, self.vl0r + self.Al @ s)
+            q += 0.5 * p.wL ** 2 * float(vl @ vl)
+        return q
 
-    def minimise(self, damping: float, max_inner: int = 6) -> np.ndarray:
+    def minimise(self, damping: float) -> np.ndarray:
         """argmin_s q(s) + damping/2 |s|^2 by semi-smooth Newton on the active sets.
 
-        Each inner step solves the quadratic of the current active sets, until
-        they stop changing.  If the result does not lower q (the sets changed too
-        much), the first step, a descent direction of the convex q + damping, is
-        halved until it does.
+        Each inner step solves the quadratic of the current active sets (by
+        Cholesky: the matrix is positive definite) until the sets stop changing,
+        starting from the sets of the previous step (usually already right).
+        If the result does not lower q, a cold start from s = 0 follows, and if
+        that fails too its first step, a descent direction of the convex
+        q + damping, is halved until it does.  A zero step means no progress
+        (the caller then raises the damping).
         """
+        zero = np.zeros_like(self.g0)
+        q0 = self.q0
+        Hd = self.H0 + damping * np.eye(len(self.g0))
+        starts = (self.sets, None) if self.sets is not None else (None,)
+        first = None
+        for warm in starts:
+            s, first_k, sets = self._newton(Hd, warm)
+            if s is None:
+                return zero
+            if warm is None:
+                first = first_k
+            q = self.value(s)
+            if q + 0.5 * damping * float(s @ s) < q0:
+                self.sets, self.q_last = sets, q
+                return s
+        s = first
+        for _ in range(12):
+            q = self.value(s)
+            if q + 0.5 * damping * float(s @ s) < q0:
+                self.q_last = q
+                return s
+            s = 0.5 * s
+        self.q_last = q0
+        return zero
+
+    def _newton(self, Hd: np.ndarray, warm):
+        """Semi-smooth Newton from s = 0 (or from the active sets ``warm``) -> (s, first step, sets)."""
         p = self.prob
         wL2, wD2, tol = p.wL ** 2, p.wD ** 2, p.tol_dev
-        Hd = self.H0 + damping * np.eye(len(self.g0))
+        B, d0 = self.B, self.d0
         s = np.zeros_like(self.g0)
-        first = None
-        prev = None
-        for _ in range(max_inner):
-            dd = self.d0 + self.B @ s
-            up, lo = dd > tol, dd < -tol
-            act_l = (self.vl0r + self.Al @ s) > 0
-            key = (up.tobytes(), lo.tobytes(), act_l.tobytes())
+        first, prev = None, None
+        for _ in range(MAX_INNER):
+            if warm is not None:
+                (up, lo), warm = warm, None
+            else:
+                dd = d0 + B @ s
+                up, lo = dd > tol, dd < -tol
+            act_l = (self.vl0r + self.Al @ s) > 0 if self.has_l else None
+            key = up.tobytes() + lo.tobytes() + (act_l.tobytes() if self.has_l else b"")
             if key == prev:
                 break
             prev = key
             act = up | lo
-            Ba = self.B[act]
+            Ba = B[act]
             H = Hd + wD2 * (Ba.T @ Ba)
-            rhs = wD2 * (Ba.T @ (np.where(up[act], tol, -tol) - self.d0[act])) - self.g0
-            if act_l.any():
+            rhs = wD2 * (Ba.T @ (np.where(up[act], tol, -tol) - d0[act])) - self.g0
+            if self.has_l and act_l.any():
                 Aa = self.Al[act_l]
                 H += wL2 * (Aa.T @ Aa)
                 rhs -= wL2 * (Aa.T @ self.vl0r[act_l])
-            try:
-                s = np.linalg.solve(H, rhs)
-            except np.linalg.LinAlgError:
-                return np.zeros_like(self.g0)
+            _, s, info = _dposv(H, rhs)
+            if info != 0:
+                return None, None, None
             if first is None:
                 first = s
-        q0 = self.c0 + self.value(np.zeros_like(s)) - self.c0
-        if self.value(s) + 0.5 * damping * float(s @ s) < q0:
-            return s
-        s = first
-        for _ in range(12):
-            if self.value(s) + 0.5 * damping * float(s @ s) < q0:
-                return s
-            s = 0.5 * s
-        return np.zeros_like(s)
+        dd = d0 + B @ s
+        return s, first, (dd > tol, dd < -tol)
 
 
 def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):
     """Minimise prob's cost from x0 without leaving the envelope set.
 
     Levenberg-Marquardt globalisation (isotropic damping, Nielsen's update) of
-    the model steps of :class:`_Model`.  The constraints' curvature (the
-    sum_j r_j hess(r_j) that Gauss-Newton drops; at the solution the multipliers
-    times the constraint Hessians, which is what bends the feasible valley) is
-    estimated by the structured secant update of Dennis, Gay & Welsch (NL2SOL),
-    kept positive semi-definite.  Returns x, cost, n_evaluations, converged.
+    the model steps of :class:`_Model`.  A step that would leave the envelope
+    set is refused and the damping raised.  Stops when an accepted step gains
+    less than SOLVER_FTOL of the cost and the model predicts no more, or when
+    no damping gives model progress.  Returns x, cost, n_evaluations (value
+    evaluations; each accepted one also costs one derivative evaluation), converged.
     """
-    N = prob.N
     x = x0.copy()
     vals = prob.values(x)
     ders = prob.derivatives()
     cost = prob.cost(vals)
     n_eval = 1
-    grad, _, _ = prob.gradient_parts(vals, ders)
-    Q = np.zeros((N, N))
-    model = _Model(prob, vals, ders, Q)
+    model = _Model(prob, vals, ders)
     lam, nu = LM_LAMBDA0 * max(1.0, float(np.abs(np.diag(model.H0)).max())), 2.0
     converged = False
     lam_start = lam
     while n_eval < max_evaluations:
         step = model.minimise(lam)
-        predicted = cost - model.value(step) if np.all(np.isfinite(step)) else -1.0
+        predicted = cost - model.q_last if np.all(np.isfinite(step)) else -1.0
         if predicted <= SOLVER_FTOL * cost or np.max(np.abs(step)) <= SOLVER_XTOL_RAD:
             # no model progress: at a minimum, or the damping is too small for the
             # model's active-set changes; the latter is settled by raising it
@@ -478,22 +438,8 @@ def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):
         rho = (cost - cost_new) / predicted
         if rho > 0:
             reduction_small = (cost - cost_new) <= SOLVER_FTOL * cost and predicted <= 2.0 * SOLVER_FTOL * cost
-            ders_new = prob.derivatives()
-            grad_new, hl, hd = prob.gradient_parts(vals_new, ders_new)
-            # structured secant: y# = (J+ - J)^T r+ over the penalty residuals
-            y = grad_new - grad
-            y_sharp = -prob.wL ** 2 * ((ders_new[2] - ders[2]).T @ hl) + prob.wD ** 2 * ((ders_new[3] - ders[3]).T @ hd)
-            sy = float(step @ y)
-            sQs = float(step @ (Q @ step))
-            if sQs > 0:
-                Q = Q * min(1.0, abs(float(step @ y_sharp)) / sQs)
-            if sy > 1e-12 * max(1.0, cost):
-                w = y_sharp - Q @ step
-                Q = Q + (np.outer(w, y) + np.outer(y, w)) / sy - (float(w @ step) / sy ** 2) * np.outer(y, y)
-                ev, V = np.linalg.eigh(0.5 * (Q + Q.T))
-                Q = (V * np.maximum(ev, 0.0)) @ V.T
-            x, vals, ders, cost, grad = x_new, vals_new, ders_new, cost_new, grad_new
-            model = _Model(prob, vals, ders, Q)
+            x, vals, cost = x_new, vals_new, cost_new
+            model = _Model(prob, vals, prob.derivatives(), sets=model.sets)
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             lam_start = min(lam_start, lam)

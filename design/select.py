@@ -304,7 +304,8 @@ class Scorer:
         out = {m: w[m] * float(self.geom_vals[m][pos]) for m in self.geom_cols}
         if self.surf_cols:
             sm = self.surface_metrics(pos)
-            out.update({m: w[m] * float(sm[m]) for m in self.surf_cols})
+            # no cloud points between the end rings: cannot be checked, cannot win
+            out.update({m: w[m] * (float(sm[m]) if math.isfinite(sm[m]) else math.inf) for m in self.surf_cols})
         return out
 
     def top(self, k: int, perturb: tuple[str, float] | None = None) -> list[tuple[float, int, int]]:
@@ -313,8 +314,8 @@ class Scorer:
         lb = np.round(self.lower_bound(w), SCORE_DECIMALS)
         best: list[tuple[float, int, int]] = []
         for pos in rank(lb, self.ids):
-            if len(best) >= k and lb[pos] > best[-1][0]:
-                break             # every later candidate scores at least lb > the k-th best
+            if len(best) >= k and lb[pos] > best[-1][0] + 10.0 ** -SCORE_DECIMALS:
+                break             # every later candidate scores at least lb > the k-th best (a rounding step spare)
             score = round(sum(self.terms(int(pos), perturb).values()), SCORE_DECIMALS)
             best.append((score, int(self.ids[pos]), int(pos)))
             best.sort()

@@ -82,6 +82,9 @@ def run(args: argparse.Namespace) -> None:
              selected["counts"].get("surface_evaluated", 0), time.perf_counter() - t0)
     selected["source"] = {"ellipses": str(args.ellipses), "cloud": args.cloud, "shards": len(args.shards_csv),
                           "options": opts.to_dict()}
+    # vertices only where the score was computed in full: with a strong optimiser nearly
+    # every design passes the filter, and 36,876 vertex lists would be ~40 MB of table
+    df.loc[df["score"].isna(), "vertices_mm"] = ""
     write_table(df, args.designs)
     write_json(args.selected, selected)
     w = selected["winner"]

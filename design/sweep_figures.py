@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 
 MAX_CLOUD_POINTS_SHOWN = 4000
+SYMLOG_LINEAR_MM = 1e-4      # Fig. 8c axes: linear up to these, logarithmic beyond
+SYMLOG_LINEAR_DEG = 1e-4
 
 
 def _pyplot():
@@ -44,17 +46,18 @@ def plot_violations(df, opts, path: str | Path) -> None:
     cuts = list(opts.cuts)
     colours = {z: cmap(k / max(len(cuts) - 1, 1)) for k, z in enumerate(cuts)}
     x_all, y_all = d["mean_length_violation_mm"].to_numpy(float), d["mean_developability_violation_deg"].to_numpy(float)
-    lin_x = max(opts.max_mean_length_violation_mm / 10, 1e-3)
-    lin_y = max(opts.max_mean_developability_violation_deg / 10, 1e-3)
+    # linear below these, logarithmic above: our optimiser often meets the constraints to
+    # 1e-3 or better, so the axes resolve small violations and keep exact zeros visible
+    lin_x, lin_y = SYMLOG_LINEAR_MM, SYMLOG_LINEAR_DEG
     for ax, n in zip(axes[0], degrees):
         sub = d[d["polygon_degree"] == n]
         for z in cuts:
             s = sub[sub["zeta"] == z]
             if len(s):
-                ax.scatter(s["mean_length_violation_mm"], s["mean_developability_violation_deg"], s=4, alpha=0.5,
-                           color=colours[z], label=f"ζ = {z} ({len(s)})", rasterized=True, linewidths=0)
+                ax.scatter(s["mean_length_violation_mm"], s["mean_developability_violation_deg"], s=8, alpha=0.6,
+                           color=colours[z], label=f"ζ = {z} ({len(s)})", rasterized=True, linewidths=0, zorder=3)
         ax.add_patch(plt.Rectangle((0, 0), opts.max_mean_length_violation_mm, opts.max_mean_developability_violation_deg,
-                                   fill=False, ls="--", lw=1.2, color="crimson"))
+                                   fill=False, ls="--", lw=1.2, color="crimson", zorder=2))
         passed = ((sub["mean_length_violation_mm"] <= opts.max_mean_length_violation_mm)
                   & (sub["mean_developability_violation_deg"] <= opts.max_mean_developability_violation_deg)).sum()
         ax.set_title(f"n = {n}: {passed} of {len(sub)} pass the filter")
@@ -62,11 +65,11 @@ def plot_violations(df, opts, path: str | Path) -> None:
         ax.set_yscale("symlog", linthresh=lin_y)
         ax.set_xlabel("mean length violation (mm)")
         ax.grid(alpha=0.3, lw=0.5)
-        ax.legend(loc="upper right", fontsize=7, markerscale=2, frameon=False)
+        ax.legend(loc="upper left", fontsize=7, markerscale=2, frameon=True, framealpha=0.8)
     axes[0][0].set_ylabel("mean developability violation (°)")
     if len(x_all):
-        axes[0][0].set_xlim(-0.1 * lin_x, max(1.5 * x_all.max(), 2 * opts.max_mean_length_violation_mm))
-        axes[0][0].set_ylim(-0.1 * lin_y, max(1.5 * y_all.max(), 2 * opts.max_mean_developability_violation_deg))
+        axes[0][0].set_xlim(-0.5 * lin_x, max(1.5 * x_all.max(), 2 * opts.max_mean_length_violation_mm))
+        axes[0][0].set_ylim(-0.5 * lin_y, max(1.5 * y_all.max(), 2 * opts.max_mean_developability_violation_deg))
     fig.suptitle(f"Design space: {len(d)} designs; dashed box = filter "
                  f"(≤ {opts.max_mean_length_violation_mm:g} mm, ≤ {opts.max_mean_developability_violation_deg:g}°)")
     _save(fig, path)
@@ -121,8 +124,12 @@ def plot_top(records: list[dict], vertices: list[np.ndarray], cloud_mm: np.ndarr
         ax.add_collection3d(Poly3DCollection(V[F], facecolor="tab:orange", edgecolor="0.25", linewidths=0.4,
                                              alpha=0.35))
         if pts is not None:
-            keep = (pts[:, 2] >= P[0, 0, 2]) & (pts[:, 2] <= P[-1, 0, 2])
-            ax.scatter(*pts[keep].T, s=0.3, color="0.35", alpha=0.5, rasterized=True)
+            from design.select import band_sections, section_distance
+
+            sel = pts[(pts[:, 2] > P[0, 0, 2]) & (pts[:, 2] < P[-1, 0, 2])]
+            _, inside = section_distance(sel[:, :2], band_sections(P, sel[:, 2])[0])
+            ax.scatter(*sel[inside].T, s=0.3, color="0.35", alpha=0.5, rasterized=True)
+            ax.scatter(*sel[~inside].T, s=1.5, color="crimson", alpha=0.9, rasterized=True)   # protruding
         lo, hi = V.min(axis=0), V.max(axis=0)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])

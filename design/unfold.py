@@ -1,16 +1,22 @@
 """Flat development of the folded design, overlap column, creases and fold angles.
 
-The folded tube (ζ rings of n vertices, design.yoshimura) is cut along the seam
-of band diagonals P_{c,0} P_{c+1,0} and laid flat; one more column of
-triangles, a copy of column 0, is appended after the last column so the two
-ends overlap when closed (paper §3.3, Fig. 6a).
+The folded tube (ζ rings of n vertices, design.yoshimura) is cut along a seam
+of band diagonals and laid flat; one more column of triangles, a copy of the
+first, is appended after the last column so the two ends overlap when closed
+(paper §3.3, Fig. 6a).
 
-Flat vertex (c, j), j = 0..n+1, has index c (n+2) + j and folds onto
-P_{c, j mod n}: column n closes onto column 0, column n+1 onto column 1.
-Faces of band c, column i = 0..n (i = n is the overlap column):
-A = ((c,i), (c,i+1), (c+1,i)) and B = ((c+1,i), (c,i+1), (c+1,i+1)), counter-
-clockwise seen from +z of the flat sheet, which is the outer side of the tube
-once folded (their folded normals point away from the arm).
+The seam zigzags like the Yoshimura pattern itself: ring c+1 sits half a
+column to the right of ring c in even bands and half a column to the left in
+odd ones, so the sheet is a strip of ζ-1 bands, not a parallelogram.  Flat
+vertex (c, j), j = 0..n+1, has index c (n+2) + j and folds onto
+P_{c, (j - floor(c/2)) mod n}: column n closes onto column 0, column n+1 onto
+column 1.  Faces of band c, column j = 0..n (j = n is the overlap column),
+counter-clockwise seen from +z of the flat sheet (= outside the tube once folded):
+
+    c even:  ((c,j), (c,j+1), (c+1,j))      and ((c+1,j), (c,j+1), (c+1,j+1))
+    c odd:   ((c+1,j), (c,j), (c+1,j+1))    and ((c,j), (c,j+1), (c+1,j+1))
+
+(the folded faces A_{c,i}, B_{c,i} of METHOD_NOTES §3, relabelled).
 
 Flat frame: x along the circumference (column order), y along the arm (ring 0
 at the bottom), millimetres; the layout is the least-squares development of
@@ -54,15 +60,18 @@ class FlatTopology:
 def flat_topology(zeta: int, n: int) -> FlatTopology:
     cols = n + 2
     vid = lambda c, j: c * cols + j  # noqa: E731
-    c, i = np.meshgrid(np.arange(zeta - 1), np.arange(n + 1), indexing="ij")
-    c, i = c.ravel(), i.ravel()
-    A = np.stack([vid(c, i), vid(c, i + 1), vid(c + 1, i)], axis=1)
-    B = np.stack([vid(c + 1, i), vid(c, i + 1), vid(c + 1, i + 1)], axis=1)
-    faces = np.stack([A, B], axis=1).reshape(-1, 3)
+    c, j = np.meshgrid(np.arange(zeta - 1), np.arange(n + 1), indexing="ij")
+    c, j = c.ravel(), j.ravel()
+    even = (c % 2 == 0)[:, None]
+    first = np.where(even, np.stack([vid(c, j), vid(c, j + 1), vid(c + 1, j)], 1),
+                     np.stack([vid(c + 1, j), vid(c, j), vid(c + 1, j + 1)], 1))
+    second = np.where(even, np.stack([vid(c + 1, j), vid(c, j + 1), vid(c + 1, j + 1)], 1),
+                      np.stack([vid(c, j), vid(c, j + 1), vid(c + 1, j + 1)], 1))
+    faces = np.stack([first, second], axis=1).reshape(-1, 3)
     face_band = np.repeat(c, 2)
-    face_overlap = np.repeat(i == n, 2)
+    face_overlap = np.repeat(j == n, 2)
     vc, vj = np.divmod(np.arange(zeta * cols), cols)
-    vertex_folded = vc * n + vj % n
+    vertex_folded = vc * n + (vj - vc // 2) % n
     # edges with their adjacent faces
     e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
     fidx = np.tile(np.arange(len(faces)), 3)
@@ -157,11 +166,15 @@ def _bfs_layout(faces: np.ndarray, lengths: dict, n_vertices: int) -> np.ndarray
 
 
 def _refine(pos0: np.ndarray, edges: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Least-squares development: minimise sum ((|p_i - p_j| - L_ij) / L_ij)^2 over all edges.
+    """Least-squares development: edge strains r_e = |p_i - p_j| / L_ij - 1 made small.
 
     A pure triangle-by-triangle unfolding pushes all of the folded form's
     residual non-developability into the last triangles placed; this spreads
-    it over every edge.  Gauge (rigid motions) is left free: 'trf' copes.
+    it over every edge.  First sum r_e^2; then, since the target is on the
+    worst edge, sum (r_e (1 + (r_e / r0)^2))^2 with r0 half the worst strain
+    of the first pass, which behaves like a 6-norm for the large strains and
+    evens them out (typically a third lower maximum).  Gauge (rigid motions)
+    is left free: 'trf' copes with the rank deficiency.
     """
     from scipy.optimize import least_squares
 
@@ -169,24 +182,34 @@ def _refine(pos0: np.ndarray, edges: np.ndarray, target: np.ndarray) -> np.ndarr
     n_v = len(pos0)
     rows = np.arange(len(edges))
 
-    def residual(x):
-        p = x.reshape(n_v, 2)
-        d = p[i] - p[j]
-        return np.hypot(d[:, 0], d[:, 1]) / target - 1.0
-
-    def jacobian(x):
+    def strain(x):
         p = x.reshape(n_v, 2)
         d = p[i] - p[j]
         ell = np.hypot(d[:, 0], d[:, 1])
-        g = d / (ell * target)[:, None]
-        J = np.zeros((len(edges), 2 * n_v))
-        J[rows, 2 * i], J[rows, 2 * i + 1] = g[:, 0], g[:, 1]
-        J[rows, 2 * j], J[rows, 2 * j + 1] = -g[:, 0], -g[:, 1]
-        return J
+        return ell / target - 1.0, d, ell
 
-    sol = least_squares(residual, pos0.ravel(), jac=jacobian, method="trf", xtol=1e-12, ftol=1e-12,
-                        gtol=1e-12, max_nfev=200)
-    return sol.x.reshape(n_v, 2)
+    def solve(x0, r0):
+        def residual(x):
+            r = strain(x)[0]
+            return r if r0 is None else r * (1.0 + (r / r0) ** 2)
+
+        def jacobian(x):
+            r, d, ell = strain(x)
+            df = 1.0 if r0 is None else 1.0 + 3.0 * (r / r0) ** 2
+            g = d * (df / (ell * target))[:, None]
+            J = np.zeros((len(edges), 2 * n_v))
+            J[rows, 2 * i], J[rows, 2 * i + 1] = g[:, 0], g[:, 1]
+            J[rows, 2 * j], J[rows, 2 * j + 1] = -g[:, 0], -g[:, 1]
+            return J
+
+        return least_squares(residual, x0, jac=jacobian, method="trf", xtol=1e-12, ftol=1e-12,
+                             gtol=1e-12, max_nfev=200).x
+
+    x = solve(pos0.ravel(), None)
+    worst = float(np.abs(strain(x)[0]).max())
+    if worst > 1e-9:
+        x = solve(x, 0.5 * worst)
+    return x.reshape(n_v, 2)
 
 
 def _orient(flat: np.ndarray, topo: FlatTopology) -> np.ndarray:

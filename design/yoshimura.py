@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from design import GAP_MARGIN_RAD, GAP_MIN_RAD
+from design.tolerances import GAP_MARGIN_RAD, GAP_MIN_RAD
 
 TWO_PI = 2.0 * np.pi
 

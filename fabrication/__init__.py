@@ -27,6 +27,10 @@ SLIVER_MM = 0.01                # per-face pieces of the thumb hole closer than 
                                 # the hairline gaps between them would break the booleans
 MIN_EDGE_MM = 1e-3              # mesh edges shorter than this (1 um, far below printer resolution) are
                                 # collapsed: after float32 rounding they would be degenerate in 3MF/STL
+CUT_CLEARANCE_MM = 0.01         # a cut-out boundary passing closer than this to a pattern or panel corner is
+                                # grown a little: boolean crossings a hair from a corner leave coincident vertices
+MIN_RIM_MM = 0.05               # crease film left along a cut-out through panels even without a soft rim,
+                                # so the panel edge never lies on the cut-out's own boundary
 INTERSECTION_REL = 1e-6         # |panels ∩ creases| <= INTERSECTION_REL * |panels ∪ creases|
 UNION_REL = 1e-6                # | |P ∪ C| - |P| - |C| | <= UNION_REL * |P ∪ C|
 FOLD_ANGLE_MISMATCH_DEG = 2.0   # edges_foldAngle vs. the fold angle of the foldedForm geometry

@@ -83,12 +83,13 @@ def _barycentric(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
 
 
 def closure_cutouts(pattern: CreasePattern, crease_width_mm: float, options: ClosureOptions,
-                    logger: logging.Logger = log) -> tuple[CrossSection | None, dict]:
+                    logger: logging.Logger = log, avoid: CrossSection | None = None) -> tuple[CrossSection | None, dict]:
     """Closure features as one CrossSection (flat pattern frame, mm) and a report dict.
 
     Each feature sits in a rigid panel (face inset by w / 2) with ``margin_mm`` to spare,
     on an overlap face and, mapped through barycentric coordinates, on its mate face.
-    Features that do not fit are skipped with a warning.
+    Features that do not fit, or that come within ``margin_mm`` of ``avoid`` (the thumb hole
+    with its rim), are skipped with a warning.
     """
     info: dict = {"kind": options.kind, "features": []}
     if options.kind == "none":
@@ -125,6 +126,13 @@ def closure_cutouts(pattern: CreasePattern, crease_width_mm: float, options: Clo
                 skipped.append({"face": int(f), "mate": m, "band": int(band),
                                 "reason": f"a {options.kind[:-1]} does not fit the panel with a {options.margin_mm} mm margin"})
                 continue
+            if avoid is not None and not avoid.is_empty():
+                pair = CrossSection([outline_f, outline_m], FillRule.NonZero)
+                near = avoid.offset(options.margin_mm) if options.margin_mm > 0 else avoid
+                if (pair ^ near).area() > FIT_AREA_TOL_MM2:
+                    skipped.append({"face": int(f), "mate": m, "band": int(band),
+                                    "reason": "too close to the thumb hole"})
+                    continue
             outlines += [outline_f, outline_m]
             info["features"].append({"band": int(band), "overlap_face": int(f), "mate_face": m,
                                      "centre_overlap_mm": np.round(outline_f.mean(axis=0), 3).tolist(),

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from manifold3d import CrossSection, JoinType, Manifold, OpType
 
-from fabrication import INTERSECTION_REL, MIN_EDGE_MM, MIN_PANEL_AREA_MM2, UNION_REL
+from fabrication import CUT_CLEARANCE_MM, INTERSECTION_REL, MIN_EDGE_MM, MIN_PANEL_AREA_MM2, MIN_RIM_MM, UNION_REL
 from fabrication.fold_io import CreasePattern
 from pipeline.log import get_logger
 
@@ -56,6 +56,12 @@ class Embodiment:
     panels: Body
     creases: Body
     checks: dict = field(default_factory=dict)
+
+
+def rim_for(cut: CrossSection, rim_mm: float) -> CrossSection:
+    """The panel cut that goes with a sheet cut crossing panel walls: ``cut`` grown by
+    max(rim_mm, MIN_RIM_MM), so the crease material lines the cut-out."""
+    return offset(cut, max(rim_mm, MIN_RIM_MM))
 
 
 def triangles_to_cross_section(tri_mm: np.ndarray) -> CrossSection:
@@ -95,14 +101,45 @@ def inradius_mm(tri_mm: np.ndarray) -> np.ndarray:
     return np.abs(cross) / perimeter
 
 
-def drop_small_islands(cs: CrossSection, min_area_mm2: float) -> tuple[CrossSection, int]:
-    """``cs`` without its connected pieces of area below ``min_area_mm2``; also the count dropped."""
+def boundary_distance_mm(cs: CrossSection, points_mm: np.ndarray) -> float:
+    """Smallest distance (mm) from points (K, 2) to the boundary of ``cs``."""
+    segs = [np.asarray(c, dtype=np.float64) for c in cs.to_polygons()]
+    if not segs or len(points_mm) == 0:
+        return float("inf")
+    a = np.concatenate(segs)
+    b = np.concatenate([np.roll(c, -1, axis=0) for c in segs])
+    ab = b - a
+    t = np.einsum("ksj,sj->ks", points_mm[:, None, :] - a[None], ab) / np.maximum(np.einsum("sj,sj->s", ab, ab), 1e-300)
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return float(np.linalg.norm(points_mm[:, None, :] - closest, axis=-1).min())
+
+
+def clear_of_points(cut: CrossSection, points_mm: np.ndarray, clearance_mm: float,
+                    logger: logging.Logger = log, attempts: int = 6) -> CrossSection:
+    """``cut`` grown by small steps until its boundary is at least ``clearance_mm`` from every
+    point (K, 2).  A boundary a hair from a corner makes the booleans emit two vertices a hair
+    apart, which float32 files then merge into a non-manifold edge."""
+    grown = 0.0
+    for _ in range(attempts):
+        if boundary_distance_mm(cut, points_mm) >= clearance_mm:
+            if grown:
+                logger.info("embodiment: a cut-out passed within %.0e mm of a corner; grown by %.3f mm", clearance_mm, grown)
+            return cut
+        cut = cut.offset(2.0 * clearance_mm, JoinType.Miter, MITER_LIMIT)
+        grown += 2.0 * clearance_mm
+    raise RuntimeError(f"embodiment: a cut-out keeps passing within {clearance_mm} mm of a corner after growing "
+                       f"it by {grown:.3f} mm")
+
+
+def drop_small_islands(cs: CrossSection, min_area_mm2: float) -> tuple[CrossSection, CrossSection, int]:
+    """Split ``cs`` into (pieces of at least ``min_area_mm2``, the smaller pieces, their count)."""
     pieces = cs.decompose()
     keep = [p for p in pieces if p.area() >= min_area_mm2]
-    dropped = len(pieces) - len(keep)
-    if dropped == 0:
-        return cs, 0
-    return (CrossSection.batch_boolean(keep, OpType.Add) if keep else CrossSection()), dropped
+    small = [p for p in pieces if p.area() < min_area_mm2]
+    if not small:
+        return cs, CrossSection(), 0
+    union = lambda ps: CrossSection.batch_boolean(ps, OpType.Add) if ps else CrossSection()  # noqa: E731
+    return union(keep), union(small), len(small)
 
 
 def mesh_defects(vertices_mm: np.ndarray, triangles: np.ndarray) -> dict:
@@ -157,7 +194,9 @@ def embody(pattern: CreasePattern, crease_width_mm: float, thickness_mm: float,
     so the sheet border and the cut-outs get a w / 2 compliant rim too).
     sheet_cuts: 2D regions (pattern frame, mm) removed from both bodies (holes, slots).
     panel_cuts: regions removed from the panels only, e.g. a cut-out grown by a soft rim;
-    the crease body fills them (within the sheet).  Raises RuntimeError if a body is not
+    the crease body fills them (within the sheet).  A sheet cut that crosses panel walls
+    needs a panel cut grown beyond it by at least MIN_RIM_MM (:func:`rim_for`); cuts that lie
+    inside one panel (closure holes) need none.  Raises RuntimeError if a body is not
     a valid manifold or the bodies overlap.
     """
     tri = pattern.flat_triangles()
@@ -168,16 +207,25 @@ def embody(pattern: CreasePattern, crease_width_mm: float, thickness_mm: float,
                        "(inradius <= w/2) and become crease material entirely",
                        int((~keep).sum()), len(keep), crease_width_mm)
     panels = triangles_to_cross_section(inset[keep])
-    # Cut both regions with the very same polygons and derive the creases from the panels, so
-    # every shared wall has identical coordinates on both sides.  (Re-offsetting one side, e.g.
-    # a morphological opening, leaves walls 1e-8 mm apart: needle slivers that break booleans.)
+    corners = np.concatenate([pattern.flat_mm, inset[keep].reshape(-1, 2)])
+    if sheet_cuts is not None and not sheet_cuts.is_empty():
+        sheet_cuts = clear_of_points(sheet_cuts, corners, CUT_CLEARANCE_MM, logger)
+    if panel_cuts is not None and not panel_cuts.is_empty():
+        panel_cuts = clear_of_points(panel_cuts, corners, CUT_CLEARANCE_MM, logger)
+    # Cut both regions with the very same polygons, then derive the creases from the final
+    # panels: the crease walls are then made of the panels' own contour points, identical on
+    # both sides.  A cut-out that crosses panels must come with a panel cut grown beyond it
+    # (panel_cuts, at least MIN_RIM_MM wider), or the crease would be a zero-width strip
+    # between a cut panel edge and the cut-out; re-offsetting one side instead leaves walls
+    # 1e-8 mm apart.  Both kinds of needle sliver break the booleans and turn into
+    # non-manifold edges in float32 files.
     if sheet_cuts is not None and not sheet_cuts.is_empty():
         sheet = sheet - sheet_cuts
         panels = panels - sheet_cuts
     if panel_cuts is not None and not panel_cuts.is_empty():
         panels = panels - panel_cuts
-    panels, dropped = drop_small_islands(panels, MIN_PANEL_AREA_MM2)
-    if dropped:
+    panels, _, dropped = drop_small_islands(panels, MIN_PANEL_AREA_MM2)
+    if dropped:                                          # cut-off rigid slivers turn compliant
         logger.info("embodiment: %d rigid slivers below %.1f mm^2 left to the crease material",
                     dropped, MIN_PANEL_AREA_MM2)
     creases = sheet - panels

@@ -18,7 +18,7 @@ from manifold3d import CrossSection, OpType
 
 from fabrication import boolean, check_keys, enum, number, vector
 from fabrication.closure import ClosureOptions, closure_cutouts
-from fabrication.embody import embody, offset
+from fabrication.embody import embody, mesh_defects, rim_for
 from fabrication.fold_check import ACTIONS, fold_check
 from fabrication.fold_io import read_fold
 from fabrication.thumb_hole import ThumbHoleOptions, thumb_hole
@@ -227,10 +227,10 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
     if wants_thumb and points_ply is not None:
         points = _read_points(points_ply)
     hole, thumb_info = thumb_hole(pattern, points, crop, opts.thumb_hole)
-    closure, closure_info = closure_cutouts(pattern, w, opts.closure)
+    panel_cuts = rim_for(hole, 0.5 * w if opts.thumb_hole.soft_rim else 0.0) if hole is not None else None
+    closure, closure_info = closure_cutouts(pattern, w, opts.closure, avoid=panel_cuts)
     cuts = [c for c in (hole, closure) if c is not None]
     sheet_cuts = CrossSection.batch_boolean(cuts, OpType.Add) if cuts else None
-    panel_cuts = offset(hole, 0.5 * w) if (hole is not None and opts.thumb_hole.soft_rim) else None
     emb = embody(pattern, w, t, sheet_cuts, panel_cuts)
 
     xy = np.concatenate([emb.panels.vertices_mm[:, :2], emb.creases.vertices_mm[:, :2]])
@@ -264,6 +264,11 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
              time.perf_counter() - t0)
 
     placed = [(b.vertices_mm @ placement[:, :3].T + placement[:, 3], b.triangles) for b in (emb.panels, emb.creases)]
+    for (v, tri), b in zip(placed, bodies):
+        defects = mesh_defects(v, tri)
+        if defects["nonmanifold_edges"] or defects["degenerate_triangles"]:
+            raise RuntimeError(f"fabrication: {b.name} is not manifold once placed on the tray and rounded to "
+                               f"float32 ({defects})")
     _write_stl(out_dir / names["stl_rigid"], *placed[0])
     _write_stl(out_dir / names["stl_compliant"], *placed[1])
     files = {"3mf": {"name": names["3mf"], "sha256": _sha256(path_3mf), **written},

@@ -2,11 +2,17 @@
 through the folded orthosis, mapped onto the flat pattern.
 
 1. Thumb points: the uncropped cloud (world mm) in the half-space the config's "thumb"
-   crop plane removes (the side its normal points into), above ``crop.base_mm`` and not
-   removed by any other plane (e.g. "fingers").
+   crop plane removes (the side its normal points into), above ``crop.base_mm``, not
+   removed by any other plane (e.g. "fingers"), and outside the folded surface closed by
+   caps at its lowest and highest ring (winding number < 1/2): the half-space also holds
+   skin of the arm, which the orthosis encloses.  If (almost) none of them lies between
+   the planes of the lowest and highest ring, the thumb leaves the hand beyond the
+   orthosis: warn, no hole.
 2. A cylinder (axis point o, unit direction d pointing away from the hand, radius r) is
-   fitted to them by robust least squares on the radial distances; its extent along the
-   axis is s in [s_min, s_max] (1st/99th percentiles of the points' axial coordinates).
+   fitted to them: robust (Cauchy) least squares from a few starts, then a consensus on
+   the points within a fixed band of the surface (see :func:`fit_cylinder`); its extent
+   along the axis is s in [s_min, s_max] (1st/99th percentiles of the inliers).  A radius
+   outside THUMB_RADIUS_MM or a poor fit: warn, no hole.
 3. Every folded face is intersected with the finite cylinder of radius R = r + clearance
    and s in [s_min - R, s_max] (extended backwards by R so the crossing is found even when
    the crop plane sits a little outside the orthosis surface).  On a face plane the
@@ -14,7 +20,7 @@ through the folded orthosis, mapped onto the flat pattern.
    affine (barycentric) map flat -> folded it is again an ellipse, clipped by the slab
    of the axial extent and by the flat triangle.  The union over faces is the hole in
    the flat pattern.  Faces that coincide in the folded form (overlap column and the
-   column it closes onto) get the hole in both layers.
+   column it closes onto) get the hole in both layers.  No crossing: warn, no hole.
 Frames: points and folded form in world mm, the hole in the flat pattern frame, mm.
 """
 
@@ -37,8 +43,10 @@ log = get_logger("fabrication.thumb_hole")
 THUMB_PLANE = "thumb"
 AXIS_PERCENTILES = (1.0, 99.0)      # axial extent of the thumb, robust to stray points
 FIT_LOSS_SCALE_MM = 1.0             # Cauchy scale of the cylinder fit residuals
-INLIER_MIN_MM, INLIER_SHARE = 2.0, 0.2   # inlier band of a cylinder: |residual| <= max(2 mm, 0.2 r)
+INLIER_BAND_MM = 2.0                # inliers of a cylinder: |radial residual| <= this (a fixed band, so a
+                                    # bigger cylinder does not win the consensus by a wider band)
 CONSENSUS_ROUNDS = 8                # refits on the inlier band
+FIT_MAX_POINTS = 4000               # the cylinder is fitted to at most this many points
 SEMI_AXIS_MAX_MM = 1e5              # caps the ellipse of an axis (almost) parallel to a face
 SLAB_PARALLEL_EPS = 1e-9            # |grad s| below this: the face is perpendicular to the axis
 THUMB_RADIUS_MM = (4.0, 25.0)       # a fitted radius outside this is not a thumb (child to large adult)
@@ -171,7 +179,7 @@ def beyond_caps(points_mm: np.ndarray, pattern: CreasePattern) -> np.ndarray:
     return out
 
 
-def winding_number(points_mm: np.ndarray, tris_mm: np.ndarray, chunk: int = 20000) -> np.ndarray:
+def winding_number(points_mm: np.ndarray, tris_mm: np.ndarray, chunk: int = 4000) -> np.ndarray:
     """Generalised winding number (N,) of points (N, 3) w.r.t. triangles (T, 3, 3) (outward
     normals): about 1 inside a closed surface, 0 outside (Van Oosterom-Strackee solid angles)."""
     out = np.empty(len(points_mm))
@@ -205,14 +213,18 @@ def fit_cylinder(points_mm: np.ndarray, outward: np.ndarray, plane_point_mm: np.
     """Robust least-squares cylinder through points (K, 3) world mm.
 
     outward (3,): the direction the thumb points to (the thumb plane normal); the fitted
-    direction is oriented to agree with it.  Starts: the principal axis of all points, the
-    plane normal, and (with ``plane_point_mm``) the half of the points farther from the plane
-    (mostly thumb: skin the plane grazes stays near it), fitted alone first.  Every start then
-    fits all points with a Cauchy loss; the lowest cost wins.  Deterministic.
+    direction is oriented to agree with it.  Starts: all points and (with ``plane_point_mm``)
+    the half farther from the plane (mostly thumb: skin the plane grazes stays near it), each
+    with its principal axis and with the plane normal, fitted with a Cauchy loss.  Each start
+    is then refitted on the points within INLIER_BAND_MM of it until that set settles; the
+    cylinder with the most such points wins (a consensus, as in RANSAC).  At most
+    FIT_MAX_POINTS (an even subsample) are used.  Deterministic.
     """
     from scipy.optimize import least_squares
 
     p = np.asarray(points_mm, dtype=np.float64)
+    if len(p) > FIT_MAX_POINTS:                  # an even, deterministic subsample keeps the fit fast
+        p = p[np.linspace(0, len(p) - 1, FIT_MAX_POINTS).round().astype(np.int64)]
     outward = np.asarray(outward, dtype=np.float64) / np.linalg.norm(outward)
 
     def solve(pts, c0, d0, r0):
@@ -228,8 +240,20 @@ def fit_cylinder(points_mm: np.ndarray, outward: np.ndarray, plane_point_mm: np.
             o, d, r = unpack(x)
             return residual_radial(pts, o, d, r)
 
+        def jacobian(x):
+            # rho = |w|, w = v - (v.d) d, v = p - o:  d rho/d o = -w/rho;  with d = u/|u|,
+            # d rho/d u = -(v.d) (I - d d^T) v / (rho |u|) = -(v.d) w / (rho |u|)
+            o, d, _ = unpack(x)
+            v = pts - o
+            a = v @ d
+            w = v - np.outer(a, d)
+            rho = np.maximum(np.linalg.norm(w, axis=1), 1e-9)
+            norm_u = np.linalg.norm(d0 + x[0] * e1 + x[1] * e2)
+            we1, we2 = w @ e1 / rho, w @ e2 / rho
+            return np.column_stack([-a * we1 / norm_u, -a * we2 / norm_u, -we1, -we2, -np.ones(len(pts))])
+
         # Cauchy loss: skin of the hand beyond the plane (outliers tens of mm off) barely counts
-        sol = least_squares(residual, np.array([0.0, 0.0, 0.0, 0.0, r0]), loss="cauchy",
+        sol = least_squares(residual, np.array([0.0, 0.0, 0.0, 0.0, r0]), jac=jacobian, loss="cauchy",
                             f_scale=FIT_LOSS_SCALE_MM, method="trf")
         return (sol.cost, *unpack(sol.x))
 
@@ -243,7 +267,7 @@ def fit_cylinder(points_mm: np.ndarray, outward: np.ndarray, plane_point_mm: np.
         returns (inlier count, o, d, r, inlier mask)."""
         inlier = np.zeros(len(p), dtype=bool)
         for _ in range(CONSENSUS_ROUNDS):
-            new = np.abs(residual_radial(p, o, d, abs(r))) <= max(INLIER_MIN_MM, INLIER_SHARE * abs(r))
+            new = np.abs(residual_radial(p, o, d, abs(r))) <= INLIER_BAND_MM
             if new.sum() < 6 or np.array_equal(new, inlier):
                 break
             inlier = new
@@ -254,7 +278,8 @@ def fit_cylinder(points_mm: np.ndarray, outward: np.ndarray, plane_point_mm: np.
     if plane_point_mm is not None and len(p) >= 40:
         height = (p - plane_point_mm) @ outward
         subsets.append(p[height > np.median(height)])
-    starts = [start(p, outward)] + [solve(sub, *start(sub))[1:] for sub in subsets]
+    # each subset with its principal axis and with the plane normal, fitted on that subset first
+    starts = [solve(sub, *start(sub, axis))[1:] for sub in subsets for axis in (None, outward)]
     # the start whose cylinder gathers the most points within the band wins (as in RANSAC)
     n_in, o, d, r, inlier = max((consensus(*s0) for s0 in starts), key=lambda x: x[0])
     if d @ outward < 0:

@@ -159,8 +159,16 @@ def _sample(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 
 def fuse_view(i: int, views: list[View], depths: list[np.ndarray], neighbours: list[int], stride: int):
-    """Consistent, multi-view averaged points of view i: (points (M,3), pixels (M,2), n_consistent (M,))."""
+    """Consistent, multi-view averaged points of view i: (points (M,3), pixels (M,2), n_consistent (M,)).
+
+    Samples every ``stride``-th pixel; on the board/table (world z <= BOARD_BAND_MM) only every
+    (BOARD_SAMPLE_FACTOR * stride)-th: the plane needs far fewer points than the arm.
+    """
     uv, x = _backproject(views[i], depths[i], stride)
+    coarse = stride * tol.BOARD_SAMPLE_FACTOR
+    on_grid = (uv[:, 0] % coarse == 0) & (uv[:, 1] % coarse == 0)
+    sel = (x[:, 2] > tol.BOARD_BAND_MM) | on_grid
+    uv, x = uv[sel], x[sel]
     total = x.copy()
     count = np.zeros(len(x), np.int32)
     for k in neighbours:
@@ -183,17 +191,25 @@ def fuse_view(i: int, views: list[View], depths: list[np.ndarray], neighbours: l
     return total[keep] / (count[keep, None] + 1), uv[keep], count[keep]
 
 
-def _voxel_merge(points: np.ndarray, colors: np.ndarray, towards: np.ndarray, voxel: float):
-    """Mean per voxel of points (N,3), colors (N,3) float and unit viewing directions (N,3)."""
-    key = np.floor(points / voxel).astype(np.int64)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+def _voxel_merge(points: np.ndarray, colors: np.ndarray, towards: np.ndarray, voxel: np.ndarray):
+    """Mean per voxel of points (N,3), colors (N,3) float and unit viewing directions (N,3).
+
+    voxel: (N,) voxel edge per point (mm); points with different edges never share a voxel.
+    """
+    edge = np.asarray(voxel, float)
+    key = np.floor(points / edge[:, None]).astype(np.int64)
+    key -= key.min(0)
+    dims = key.max(0) + 1
+    lin = (key[:, 0] * dims[1] + key[:, 1]) * dims[2] + key[:, 2]
+    _, edge_id = np.unique(edge, return_inverse=True)
+    lin = lin * (edge_id.max() + 1) + edge_id.reshape(-1)
+    _, inverse, counts = np.unique(lin, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
     m = len(counts)
 
     def mean(a):
-        out = np.zeros((m, a.shape[1]))
-        np.add.at(out, inverse, a)
-        return out / counts[:, None]
+        return np.stack([np.bincount(inverse, weights=a[:, c], minlength=m) for c in range(a.shape[1])], 1) \
+            / counts[:, None]
 
     return mean(points), mean(colors), mean(towards), counts
 
@@ -271,7 +287,8 @@ def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions) -> Dens
     colors = np.vstack(col_all) if col_all else np.zeros((0, 3))
     towards = np.vstack(dir_all) if dir_all else np.zeros((0, 3))
     n_raw = len(points)
-    points, colors, towards, _ = _voxel_merge(points, colors, towards, tol.FUSION_VOXEL_MM)
+    voxel = np.where(points[:, 2] > tol.BOARD_BAND_MM, tol.FUSION_VOXEL_MM, tol.BOARD_VOXEL_MM)
+    points, colors, towards, _ = _voxel_merge(points, colors, towards, voxel)
     normals = _normals(points, towards) if len(points) >= 16 else np.zeros_like(points)
     t_fuse = time.perf_counter() - t2
     log.info("dense (cpu) fusion: %d consistent samples -> %d points (%.1fs)", n_raw, len(points), t_fuse)

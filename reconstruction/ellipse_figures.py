@@ -38,9 +38,11 @@ def plot_cuts(points_mm: np.ndarray, result: dict, path: str | os.PathLike, n_cu
     """Cuts at ``n_cuts`` heights spread over E: slice points, fitted ellipse, centre and axes."""
     from matplotlib.figure import Figure
 
+    from reconstruction.ellipse_fit import OUTSIDE_TOL_MM, signed_distances
     from reconstruction.ellipses import Slicer
 
     band = result["options"]["band_mm"]
+    enclose = bool(result["options"].get("enclose", False))
     chosen = _pick(result["ellipses"], n_cuts)
     slicer = Slicer(points_mm)
     ncol = min(len(chosen), 2) or 1
@@ -50,7 +52,12 @@ def plot_cuts(points_mm: np.ndarray, result: dict, path: str | os.PathLike, n_cu
         ax = fig.add_subplot(nrow, ncol, i + 1)
         xy = slicer.xy(e["height_mm"], band)
         curve = ellipse_curve(e)
-        ax.scatter(xy[:, 0], xy[:, 1], s=2, c="0.45", lw=0, label=f"P_H ({len(xy)} points)")
+        params = [e["center_mm"][0], e["center_mm"][1], e["theta_rad"], e["a_mm"], e["b_mm"]]
+        out = signed_distances(xy, params) > OUTSIDE_TOL_MM if enclose else np.zeros(len(xy), bool)
+        ax.scatter(xy[~out, 0], xy[~out, 1], s=2, c="0.45", lw=0, label=f"P_H ({len(xy)} points)")
+        if out.any():   # enclose: the points the ellipse still leaves outside
+            ax.scatter(xy[out, 0], xy[out, 1], s=3, c="tab:orange", lw=0,
+                       label=f"outside: {100 * e['share_outside']:.1f} %, max {e['max_outside_mm']:.2f} mm")
         ax.plot(curve[:, 0], curve[:, 1], c="tab:red", lw=1.6, label="fitted ellipse")
         cx, cy, _ = e["center_mm"]
         c, s = np.cos(e["theta_rad"]), np.sin(e["theta_rad"])

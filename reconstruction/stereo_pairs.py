@@ -80,33 +80,36 @@ def covisibility(reconstruction, views: list[View]) -> tuple[np.ndarray, np.ndar
     """Shared sparse points (n, n) int and median triangulation angle (n, n) degrees between views."""
     index = {v.image_id: i for i, v in enumerate(views)}
     centres = np.array([v.centre for v in views])
-    rows_a, rows_b, angles = [], [], []
-    for pid, point in reconstruction.points3D.items():
+    triu: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    xyz, rows_a, rows_b, owner = [], [], [], []
+    for point in reconstruction.points3D.values():
         ids = sorted({index[e.image_id] for e in point.track.elements if e.image_id in index})
         if len(ids) < 2:
             continue
+        if len(ids) not in triu:
+            triu[len(ids)] = np.triu_indices(len(ids), 1)
+        a, b = triu[len(ids)]
         ids = np.asarray(ids)
-        rays = point.xyz[None] - centres[ids]
-        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-        a, b = np.triu_indices(len(ids), 1)
-        cosang = np.clip((rays[a] * rays[b]).sum(1), -1, 1)
-        rows_a.append(ids[a]); rows_b.append(ids[b]); angles.append(np.degrees(np.arccos(cosang)))
+        rows_a.append(ids[a]); rows_b.append(ids[b]); owner.append(np.full(len(a), len(xyz)))
+        xyz.append(point.xyz)
     n = len(views)
     shared = np.zeros((n, n), int)
     median = np.zeros((n, n))
     if not rows_a:
         return shared, median
-    a = np.concatenate(rows_a); b = np.concatenate(rows_b); ang = np.concatenate(angles)
+    a, b, owner = np.concatenate(rows_a), np.concatenate(rows_b), np.concatenate(owner)
+    xyz = np.asarray(xyz)[owner]
+    ra = xyz - centres[a]
+    rb = xyz - centres[b]
+    cosang = (ra * rb).sum(1) / (np.linalg.norm(ra, axis=1) * np.linalg.norm(rb, axis=1))
+    ang = np.degrees(np.arccos(np.clip(cosang, -1, 1)))
     pair = a * n + b
     order = np.lexsort((ang, pair))
     pair, ang = pair[order], ang[order]
     uniq, start, count = np.unique(pair, return_index=True, return_counts=True)
-    med = ang[start + count // 2]
     shared.flat[uniq] = count
-    median.flat[uniq] = med
-    shared = shared + shared.T
-    median = median + median.T
-    return shared, median
+    median.flat[uniq] = ang[start + count // 2]
+    return shared + shared.T, median + median.T
 
 
 def select_partners(views: list[View], shared: np.ndarray, angle_deg: np.ndarray,

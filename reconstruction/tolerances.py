@@ -40,6 +40,9 @@ REPROJ_CONSISTENCY_PX = 1.0        # forward-backward reprojection check in pixe
 MIN_CONSISTENT_VIEWS = 2           # other views that must confirm a depth (geometric consistency)
 CONSISTENCY_VIEWS = 6              # views checked against each reference view
 FUSION_VOXEL_MM = 0.4              # fused points closer than this are merged
+BOARD_BAND_MM = 5.0                # photos: points up to this height are board/table ...
+BOARD_SAMPLE_FACTOR = 4            # ... sampled this much more sparsely ...
+BOARD_VOXEL_MM = 2.0               # ... and merged on this coarser grid (only the plane fit needs them)
 
 # --- scan import ----------------------------------------------------------
 SCAN_SUFFIXES = (".ply", ".obj", ".stl")

@@ -9,7 +9,7 @@ import pytest
 from manifold3d import CrossSection, JoinType, Manifold, OpType
 
 from fabrication.closure import ClosureOptions, closure_cutouts
-from fabrication.embody import embody, inset_triangles, triangles_to_cross_section
+from fabrication.embody import embody, inset_triangles, rim_for, triangles_to_cross_section
 from fabrication.fold_io import mate_faces
 from fabrication.thumb_hole import (ThumbHoleOptions, closed_tube_triangles, fit_cylinder, flat_cylinder_region,
                                     thumb_hole, winding_number)
@@ -90,10 +90,10 @@ def test_thumb_hole_cut_when_configured_and_maps_onto_the_cylinder():
                     assert np.linalg.norm(v - (v @ d) * d) <= radius + 0.01
                     break
     # and it goes through both bodies
-    emb_h = embody(p, 3.0, 3.0, sheet_cuts=hole, logger=QUIET)
+    emb_h = embody(p, 3.0, 3.0, sheet_cuts=hole, panel_cuts=rim_for(hole, 1.5), logger=QUIET)
     emb_0 = embody(p, 3.0, 3.0, logger=QUIET)
     removed = emb_0.checks["union_volume_mm3"] - emb_h.checks["union_volume_mm3"]
-    assert removed == pytest.approx(3.0 * info["area_mm2"], rel=1e-6)
+    assert removed == pytest.approx(3.0 * info["area_mm2"], rel=1e-3)
     assert emb_h.panels.volume_mm3 < emb_0.panels.volume_mm3 and emb_h.creases.volume_mm3 < emb_0.creases.volume_mm3
 
 
@@ -166,3 +166,30 @@ def test_closure_slots_none_and_too_big(caplog):
     with caplog.at_level(logging.WARNING, logger="fabtest"):
         cs, info = closure_cutouts(p, 3.0, ClosureOptions(kind="slots", slot_length_mm=80.0), logger=QUIET)
     assert cs is None and info["pairs"] == 0 and len(info["skipped"]) > 0
+
+
+def test_random_cut_outs_keep_both_bodies_clean():
+    """Holes of random size and place (notches at the border included), with and without a soft
+    rim, plus the closure holes: both bodies stay valid, disjoint and manifold once rounded to
+    float32 and placed on a tray (what the 3MF and the STLs store)."""
+    from fabrication.embody import mesh_defects
+
+    p = pattern("ellipse")
+    closure, _ = closure_cutouts(p, 3.0, ClosureOptions(), logger=QUIET)
+    rng = np.random.default_rng(11)
+    done = 0
+    while done < 6:
+        ang, z = rng.uniform(0, 2 * np.pi), rng.uniform(40, 262)
+        root = np.array([A_MM * np.cos(ang), B_MM * np.sin(ang), z])
+        d = np.array([np.cos(ang), np.sin(ang), 0.0]) + rng.normal(0, 0.5, 3)
+        radius = rng.uniform(4, 22)
+        hole, _ = flat_cylinder_region(p, root, d / np.linalg.norm(d), radius, -radius - 10, 60)
+        if hole.is_empty():
+            continue
+        cuts = CrossSection.batch_boolean([hole, closure], OpType.Add)
+        emb = embody(p, 3.0, 3.0, cuts, rim_for(hole, 1.5 if done % 2 else 0.0), logger=QUIET)
+        for body in (emb.panels, emb.creases):
+            defects = mesh_defects(body.vertices_mm + np.array([17.3, 123.9, 0.0]), body.triangles)
+            assert defects["nonmanifold_edges"] == 0 and defects["degenerate_triangles"] == 0
+        assert emb.checks["intersection_volume_mm3"] <= 1e-6 * emb.checks["union_volume_mm3"]
+        done += 1

@@ -109,14 +109,21 @@ def test_independent_reader_xml_and_trimesh(run_a):
     assert "patient_label" not in custom
     xml_text = zipfile.ZipFile(out / "orthosis.3mf").read("3D/3dmodel.model").decode()
     assert "jane_doe" not in xml_text and METADATA_NAMESPACE in xml_text
-    # geometry through trimesh's own 3MF reader
-    scene = trimesh.load(out / "orthosis.3mf", file_type="3mf")
-    geoms = list(scene.geometry.values())
-    assert len(geoms) == 2 and all(g.is_watertight and g.is_winding_consistent for g in geoms)
-    vols = sorted(g.volume for g in geoms)
+    # geometry: vertices/triangles straight from the XML (trimesh's 3MF loader needs networkx,
+    # which is not installed), placed by the build item transform, checked with trimesh
+    placed = []
+    for item in items:
+        obj = next(o for o in objects if o.get("id") == item.get("objectid"))
+        v = np.array([[float(x.get(k)) for k in "xyz"] for x in obj.iter(f"{CORE}vertex")])
+        f = np.array([[int(x.get(k)) for k in ("v1", "v2", "v3")] for x in obj.iter(f"{CORE}triangle")])
+        m = np.array([float(x) for x in item.get("transform").split()]).reshape(4, 3)
+        placed.append(trimesh.Trimesh(v @ m[:3] + m[3], f, process=True))
+    assert all(g.is_watertight and g.is_winding_consistent and g.volume > 0 for g in placed)
+    vols = sorted(g.volume for g in placed)
     want = sorted(r["volume_mm3"] for r in ticket["materials"])
     np.testing.assert_allclose(vols, want, rtol=1e-4)
-    lo, hi = scene.bounds
+    lo = np.min([g.bounds[0] for g in placed], axis=0)
+    hi = np.max([g.bounds[1] for g in placed], axis=0)
     assert lo[2] == pytest.approx(0.0, abs=1e-4)
     np.testing.assert_allclose(0.5 * (lo[:2] + hi[:2]), [TRAY[0] / 2, TRAY[1] / 2], atol=1e-3)
     assert np.all(lo >= -1e-4) and np.all(hi <= np.array(TRAY) + 1e-4)

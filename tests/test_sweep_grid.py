@@ -76,3 +76,20 @@ def test_options_from_dict_roundtrip_and_errors():
                 {"score": {"twist_deg": {"scale": 0}}}, {"min_gap_mm": "x"}):
         with pytest.raises(InputError):
             SweepOptions.from_dict(d | bad)
+
+
+def test_config_sweep_section_parses_as_the_rules_pass_it():
+    """configs/config.yaml with schema defaults -> the JSON sweep.smk builds -> SweepOptions."""
+    from pathlib import Path
+
+    import yaml
+    from snakemake.utils import validate
+
+    repo = Path(__file__).resolve().parents[1]
+    config = yaml.safe_load((repo / "configs/config.yaml").read_text())
+    validate(config, str(repo / "pipeline/schemas/config.schema.yaml"), set_default=True)
+    d = {**config["sweep"], "tol_length_mm": config["design"]["tol_length_mm"],
+         "tol_developability_deg": config["design"]["tol_developability_deg"], "design": {}}
+    opts = SweepOptions.from_dict(d)
+    assert opts.cuts == (5, 6, 7, 8) and opts.weights == ((1.0, 1.0), (10.0, 1.0))
+    assert set(opts.score) == set(SweepOptions().score)

@@ -82,7 +82,7 @@ rule sweep_gather:
         options=SWEEP_OPTIONS,
     log:
         f"logs/{CASE}/sweep_gather.log",
-    threads: 2
+    threads: 1
     resources:
         mem_mb=2048,
         runtime=30,

@@ -249,6 +249,9 @@ def _write(path: Path, data: bytes) -> None:
 
 def _swap_into_place(tmp: Path, out_dir: Path) -> None:
     """Replace out_dir by the finished tmp folder (rename; the old folder is removed afterwards)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)          # mkdtemp creates 0700; give the folder the usual mode
     old = None
     if out_dir.exists():
         old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))

@@ -1,0 +1,236 @@
+"""The ``design`` stage: ellipses.json -> design.json, folded.ply, crease_pattern.svg/.fold, figure.
+
+Everything the config can get wrong is checked before any work
+(:func:`validate`), each failure one InputError naming the config key.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from design.tolerances import FLAT_MAX_STRAIN_TARGET
+from design.ellipse_set import EllipseSet
+from design.export_fold import write_fold
+from design.export_svg import svg_size_mm, write_svg
+from design.optimize import DesignOptions, optimize_design, validate_rings
+from design.unfold import FlatPattern, develop
+from design.yoshimura import folded_mesh
+from pipeline.errors import InputError
+from pipeline.io import atomic_path, read_json, write_json
+from pipeline.log import get_logger
+
+log = get_logger("design")
+
+OUTPUTS = ("design.json", "folded.ply", "crease_pattern.svg", "crease_pattern.fold", "design.png")
+PAPER_FILTER = {"mean_length_violation_mm": 0.5, "mean_developability_violation_deg": 1.0}  # paper §4.2
+
+
+@dataclass(frozen=True)
+class StageOptions:
+    """The config's ``design`` section (pipeline/schemas/config.schema.yaml)."""
+
+    select: str = "manual"
+    heights_mm: tuple = (30, 65, 105, 140, 190, 220, 250)
+    polygon_degree: int = 5
+    weights: tuple = (10, 1)
+    tol_length_mm: float = 20.0
+    tol_developability_deg: float = 1.0
+    max_evaluations_per_cut: int = 300     # optimiser budget (the sweep passes the same key)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StageOptions":
+        if not isinstance(d, dict):
+            raise InputError(f"design: {d!r} is not accepted; expected a mapping of the config's design section")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise InputError(f"design: unknown key {', '.join(map(repr, unknown))}; accepted keys: {', '.join(sorted(known))}")
+        d = dict(d)
+        for key in ("heights_mm", "weights"):
+            if key in d:
+                if not isinstance(d[key], (list, tuple)):
+                    raise InputError(f"design.{key}: {d[key]!r} is not accepted; expected a list of numbers")
+                d[key] = tuple(d[key])
+        return cls(**d)
+
+    def design_options(self) -> DesignOptions:
+        return DesignOptions(polygon_degree=self.polygon_degree, weights=tuple(self.weights),
+                             tol_length_mm=self.tol_length_mm, tol_developability_deg=self.tol_developability_deg,
+                             max_evaluations_per_cut=self.max_evaluations_per_cut)
+
+
+def apply_selection(opts: StageOptions, selected_json: str | os.PathLike | None) -> StageOptions:
+    """For select: auto, the sweep's winner (selected.json ``winner``) replaces heights, n and weights."""
+    if opts.select not in ("manual", "auto"):
+        raise InputError(f"design.select: {opts.select!r} is not accepted; expected one of ['manual', 'auto']")
+    if opts.select == "manual":
+        return opts
+    if selected_json is None:
+        raise InputError("design.select: 'auto' needs the sweep's selected.json (--selected); "
+                         "expected results/{case}/sweep/selected.json")
+    data = read_json(selected_json)
+    if isinstance(data, dict) and "winner" in data and data["winner"] is None:
+        raise InputError(f"{selected_json}: the sweep selected no design (none passes its filter); "
+                         "expected a winner, or use design.select: manual")
+    win = data.get("winner") if isinstance(data, dict) else None
+    need = ("heights_mm", "polygon_degree", "weights")
+    if not isinstance(win, dict) or any(k not in win for k in need):
+        raise InputError(f"{selected_json}: no 'winner' with {', '.join(need)}; expected the sweep's selected.json")
+    return StageOptions(select="auto", heights_mm=tuple(win["heights_mm"]), polygon_degree=win["polygon_degree"],
+                        weights=tuple(win["weights"]), tol_length_mm=opts.tol_length_mm,
+                        tol_developability_deg=opts.tol_developability_deg,
+                        max_evaluations_per_cut=opts.max_evaluations_per_cut)
+
+
+def validate(E: EllipseSet, opts: StageOptions) -> tuple[EllipseSet, DesignOptions]:
+    """All checks before any work -> (the cut ellipses S, optimiser options)."""
+    h = opts.heights_mm
+    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in h):
+        raise InputError(f"design.heights_mm: {list(h)!r} is not accepted; expected a list of heights in mm")
+    if len(h) < 2:
+        raise InputError(f"design.heights_mm: {list(h)!r} has {len(h)} cut(s); expected at least 2")
+    if len(E) < len(h):
+        raise InputError(f"design.heights_mm: {len(h)} cuts requested but {E.source} has only {len(E)} ellipses "
+                         f"({E.describe_heights()}); expected at most {len(E)} cuts")
+    if any(b <= a for a, b in zip(h, h[1:])):
+        raise InputError(f"design.heights_mm: {list(h)!r} is not strictly increasing; expected cut heights from bottom to top")
+    S = E.subset(h, key="design.heights_mm")
+    dopts = opts.design_options()   # n >= 3, two weights >= 0, tolerances > 0
+    validate_rings(S)
+    return S, dopts
+
+
+# -- outputs ----------------------------------------------------------------------------
+def write_mesh_ply(path: str | os.PathLike, V: np.ndarray, F: np.ndarray) -> None:
+    """Binary little-endian PLY triangle mesh (float32 vertices mm, int32 faces), byte-deterministic."""
+    V = np.asarray(V, dtype="<f4").reshape(-1, 3)
+    F = np.asarray(F, dtype="<i4").reshape(-1, 3)
+    header = "\n".join(["ply", "format binary_little_endian 1.0", "comment origami-orthosis folded design, world frame, mm",
+                        f"element vertex {len(V)}", "property float x", "property float y", "property float z",
+                        f"element face {len(F)}", "property list uchar int vertex_indices", "end_header"]) + "\n"
+    faces = np.empty(len(F), dtype=[("n", "u1"), ("v", "<i4", (3,))])
+    faces["n"], faces["v"] = 3, F
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(header.encode("ascii"))
+            fh.write(V.tobytes())
+            fh.write(faces.tobytes())
+
+
+def write_figure(path: str | os.PathLike, S: EllipseSet, vertices_mm: np.ndarray, pattern: FlatPattern,
+                 title: str) -> None:
+    """PNG: folded design around its ellipses (left), flat pattern with creases (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    V, F = folded_mesh(vertices_mm)
+    fig = plt.figure(figsize=(12, 6), dpi=120)
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.add_collection3d(Poly3DCollection(V[F], facecolor="#9ecae1", edgecolor="#3b3b3b", linewidth=0.4, alpha=0.55))
+    t = np.linspace(0, 2 * np.pi, 120)
+    for c, tt, a, b in zip(S.center_mm, S.theta_rad, S.a_mm, S.b_mm):
+        x, y = a * np.cos(t), b * np.sin(t)
+        ax.plot(c[0] + np.cos(tt) * x - np.sin(tt) * y, c[1] + np.sin(tt) * x + np.cos(tt) * y, np.full_like(t, c[2]),
+                color="#e6550d", linewidth=1.0)
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    mid, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max())
+    ax.set_xlim(mid[0] - half, mid[0] + half)
+    ax.set_ylim(mid[1] - half, mid[1] + half)
+    ax.set_zlim(mid[2] - half, mid[2] + half)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.set_title("folded (world frame) with the cut ellipses")
+    ax2 = fig.add_subplot(1, 2, 2)
+    topo = pattern.topology
+    flat = pattern.flat_mm
+    for tri in topo.faces[topo.face_overlap]:
+        ax2.fill(*flat[tri].T, color="#dddddd", linewidth=0)
+    styles = {"M": dict(color="#d62728", linestyle="-."), "V": dict(color="#1f4fb4", linestyle="--"),
+              "B": dict(color="black", linestyle="-")}
+    for kind, st in styles.items():
+        segs = flat[topo.edges[pattern.assignment == kind]]
+        for k, (p, q) in enumerate(segs):
+            ax2.plot([p[0], q[0]], [p[1], q[1]], linewidth=0.9, label=None if k else
+                     {"M": "mountain", "V": "valley", "B": "outline"}[kind], **st)
+    ax2.set_aspect("equal")
+    ax2.set_xlabel("x along the circumference (mm)")
+    ax2.set_ylabel("y along the arm (mm)")
+    ax2.set_title(f"flat pattern with overlap column (worst edge strain {100 * pattern.max_edge_strain:.2f} %)")
+    ax2.legend(loc="upper right", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", metadata={"Software": None})
+    plt.close(fig)
+
+
+def run_design(ellipses_json: str | os.PathLike, out_dir: str | os.PathLike, options: dict | StageOptions,
+               selected_json: str | os.PathLike | None = None, figure: bool = True) -> dict:
+    """Run the stage; returns the design.json content.
+
+    ellipses_json: results/{case}/ellipses.json; out_dir: results/{case}/design;
+    options: the config's design section (dict) or StageOptions; selected_json:
+    the sweep's selected.json, needed when options select 'auto'.
+    """
+    t0 = time.perf_counter()
+    opts = options if isinstance(options, StageOptions) else StageOptions.from_dict(options)
+    opts = apply_selection(opts, selected_json)
+    E = EllipseSet.from_json(ellipses_json)
+    S, dopts = validate(E, opts)
+    out = Path(out_dir)
+    zeta, n = len(S), dopts.polygon_degree
+    log.info("design: ζ=%d cuts at %s mm, n=%d, w=%s", zeta, ", ".join(f"{h:g}" for h in S.heights_mm), n,
+             list(dopts.weights))
+    res = optimize_design(S, dopts)
+    m = res.metrics
+    log.info("optimised in %.1f ms (%d evaluations, converged %s): length violation mean %.3f / max %.3f mm, "
+             "developability violation mean %.3f / max %.3f deg", 1e3 * m["runtime_s"], m["n_evaluations"],
+             m["converged"], m["mean_length_violation_mm"], m["max_length_violation_mm"],
+             m["mean_developability_violation_deg"], m["max_developability_violation_deg"])
+    pattern = develop(res.vertices_mm)
+    within = all(m[k] <= v for k, v in PAPER_FILTER.items())
+    log.info("flat development: worst edge strain %.3f %% (target %.1f %% within the paper's filter: %s)",
+             100 * pattern.max_edge_strain, 100 * FLAT_MAX_STRAIN_TARGET, "met" if pattern.max_edge_strain <= FLAT_MAX_STRAIN_TARGET else "NOT met")
+    if pattern.n_fold_sign_mismatch:
+        log.warning("%d crease(s) fold against their Yoshimura assignment in the optimised form (concave spots)",
+                    pattern.n_fold_sign_mismatch)
+    title = (f"Yoshimura orthosis: ζ={zeta}, n={n}, w={[float(x) for x in dopts.weights]}, "
+             f"cuts {', '.join(f'{h:g}' for h in S.heights_mm)} mm")
+    V, F = folded_mesh(res.vertices_mm)
+    sheet = svg_size_mm(pattern)
+    doc = {
+        "parameters": {"select": opts.select, "heights_mm": [float(h) for h in S.heights_mm], "cuts": zeta,
+                       **dopts.to_dict()},
+        "ellipses": S.to_records(),
+        "phi_rad": res.phi_rad,
+        "vertices_mm": res.vertices_mm,
+        "metrics": {**m, "within_paper_filter": within,
+                    "flat_max_edge_strain": pattern.max_edge_strain,
+                    "flat_mean_edge_strain": pattern.mean_edge_strain,
+                    "flat_min_face_area_mm2": pattern.min_flat_face_area_mm2,
+                    "n_fold_sign_mismatch": pattern.n_fold_sign_mismatch,
+                    "max_fold_angle_deg": float(np.abs(pattern.fold_angle_deg).max())},
+        "flat": {"width_mm": float(pattern.flat_mm[:, 0].max()), "height_mm": float(pattern.flat_mm[:, 1].max()),
+                 "svg_sheet_mm": list(sheet), "n_vertices": int(len(pattern.flat_mm)),
+                 "n_edges": int(len(pattern.edges)), "n_faces": int(len(pattern.faces))},
+        "files": {k: k for k in OUTPUTS if figure or k != "design.png"},
+    }
+    write_mesh_ply(out / "folded.ply", V, F)
+    write_svg(out / "crease_pattern.svg", pattern, title)
+    write_fold(out / "crease_pattern.fold", pattern, title)
+    if figure:
+        write_figure(out / "design.png", S, res.vertices_mm, pattern, title)
+    doc["stage_runtime_s"] = time.perf_counter() - t0
+    write_json(out / "design.json", doc)
+    log.info("wrote %s (%.1f s)", ", ".join(str(out / k) for k in doc["files"]), doc["stage_runtime_s"])
+    return doc

@@ -1,0 +1,258 @@
+"""Off-screen pyvista renders for the report, the same on a laptop, a headless server or a cluster node.
+
+Every function here writes one PNG atomically and returns its path.  Nothing
+opens a window: :func:`plotter` sets ``pyvista.OFF_SCREEN`` and, when there is
+no X display, asks VTK for Mesa's OSMesa window (``libosmesa6``) or, without
+it, EGL (``libegl1``/``libegl-mesa0``); ``scripts/setup.sh`` installs both.
+Cameras are placed from the data's bounds and fixed angles, point clouds are
+subsampled with a fixed seed, so the same input renders the same picture.
+
+    render_cloud_png(points_mm, colors, out_png, title)            # a point cloud, two views
+    render_mesh_on_cloud_png(vertices, faces, points, out_png)     # e.g. the folded orthosis on the arm
+    render_bodies_on_tray_png([(V, F, colour, name), ...], tray_mm, out_png)
+
+Coordinates are the world frame in mm (docs/config.md): z up along the arm.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from pipeline.io import atomic_path
+
+WINDOW_PX = (1600, 900)
+BACKGROUND = "white"
+POINT_COLOR = (0.30, 0.30, 0.33)
+MESH_COLOR = (0.95, 0.55, 0.20)
+MAX_POINTS = 150_000          # more points only slow the software renderer down
+SEED = 0
+
+# (azimuth, elevation) in degrees of the camera direction seen from the target,
+# azimuth from +x towards +y, elevation above the xy-plane
+FRONT = (-90.0, 8.0)          # looking along +y, z up
+OBLIQUE = (-55.0, 25.0)
+TOP = (-90.0, 89.9)
+
+
+def configure_headless() -> str | None:
+    """Choose an off-screen OpenGL window for VTK when there is no display; returns the choice.
+
+    VTK reads ``VTK_DEFAULT_OPENGL_WINDOW`` each time it creates a window, so this
+    works even when pyvista was imported earlier.  A value already set is kept.
+    """
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return os.environ.get("VTK_DEFAULT_OPENGL_WINDOW")
+    if "VTK_DEFAULT_OPENGL_WINDOW" not in os.environ:
+        if ctypes.util.find_library("OSMesa"):
+            os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkOSOpenGLRenderWindow"
+        elif ctypes.util.find_library("EGL"):
+            os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkEGLRenderWindow"
+    return os.environ.get("VTK_DEFAULT_OPENGL_WINDOW")
+
+
+def plotter(window_px: Sequence[int] = WINDOW_PX, shape: tuple[int, int] = (1, 1)):
+    """An off-screen ``pyvista.Plotter`` with a white background and a fixed light kit."""
+    configure_headless()
+    import pyvista as pv
+
+    pv.OFF_SCREEN = True
+    p = pv.Plotter(off_screen=True, window_size=[int(window_px[0]), int(window_px[1])], shape=shape,
+                   border=False, lighting="light_kit")
+    p.set_background(BACKGROUND)
+    return p
+
+
+def subsample(points: np.ndarray, colors: np.ndarray | None = None, max_points: int = MAX_POINTS,
+              seed: int = SEED) -> tuple[np.ndarray, np.ndarray | None]:
+    """At most ``max_points`` of ``points`` (and their colours), the same ones for the same input."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(points) <= max_points:
+        return points, None if colors is None else np.asarray(colors)
+    idx = np.sort(np.random.default_rng(seed).choice(len(points), max_points, replace=False))
+    return points[idx], None if colors is None else np.asarray(colors)[idx]
+
+
+def set_camera(p, bounds: Sequence[float], view: tuple[float, float], zoom: float = 1.0,
+               parallel: bool = False) -> None:
+    """Look at the centre of ``bounds`` (xmin, xmax, ymin, ymax, zmin, zmax) from ``view`` (azimuth,
+    elevation, degrees), far enough that the bounding sphere fills the view, z up."""
+    b = np.asarray(bounds, dtype=np.float64)
+    lo, hi = b[0::2], b[1::2]
+    centre = 0.5 * (lo + hi)
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6)
+    az, el = np.radians(view[0]), np.radians(view[1])
+    direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    up = (0.0, 0.0, 1.0) if abs(view[1]) < 80.0 else (0.0, 1.0, 0.0)
+    angle = 30.0                                      # VTK's default view angle
+    distance = radius / np.sin(np.radians(angle / 2)) / zoom
+    p.camera_position = [tuple(centre + distance * direction), tuple(centre), up]
+    p.camera.view_angle = angle
+    if parallel:
+        p.enable_parallel_projection()
+        p.camera.parallel_scale = radius / zoom
+    p.reset_camera_clipping_range()
+
+
+def _bounds(*arrays: np.ndarray) -> tuple[float, ...]:
+    pts = np.vstack([np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in arrays if a is not None and len(a)])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
+
+
+def _cloud(points: np.ndarray):
+    import pyvista as pv
+
+    return pv.PolyData(np.ascontiguousarray(points, dtype=np.float32))
+
+
+def _add_points(p, points: np.ndarray, colors: np.ndarray | None, point_size: float, opacity: float = 1.0,
+                color=None) -> None:
+    cloud = _cloud(points)
+    kw = dict(point_size=point_size, render_points_as_spheres=True, opacity=opacity, show_scalar_bar=False,
+              lighting=False)
+    if colors is not None and color is None:
+        c = np.asarray(colors)
+        if c.dtype != np.uint8:
+            c = np.clip(np.round(c * 255.0), 0, 255).astype(np.uint8)
+        cloud["rgb"] = c.reshape(-1, 3)
+        p.add_mesh(cloud, scalars="rgb", rgb=True, **kw)
+    elif color is None:
+        cloud["z (mm)"] = points[:, 2]
+        p.add_mesh(cloud, scalars="z (mm)", cmap="viridis", **kw)
+    else:
+        p.add_mesh(cloud, color=color, **kw)
+
+
+def _add_polylines(p, polylines: Sequence[np.ndarray] | None, color=(0.85, 0.1, 0.1), width: float = 3.0) -> None:
+    import pyvista as pv
+
+    for line in polylines or ():
+        line = np.asarray(line, dtype=np.float64).reshape(-1, 3)
+        if len(line) >= 2:
+            p.add_mesh(pv.lines_from_points(line, close=False), color=color, line_width=width, lighting=False)
+
+
+def _mesh(vertices: np.ndarray, faces: np.ndarray):
+    import pyvista as pv
+
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    cells = np.column_stack([np.full(len(faces), 3, dtype=np.int64), faces]).ravel()
+    return pv.PolyData(np.asarray(vertices, dtype=np.float64).reshape(-1, 3), cells)
+
+
+def _save(p, out_png: str | os.PathLike) -> Path:
+    out = Path(out_png)
+    with atomic_path(out) as tmp:
+        p.screenshot(str(tmp))
+    p.close()
+    return out
+
+
+def _label(p, text: str, position: str = "upper_left", size: int = 11) -> None:
+    """Text in a corner; VTK's built-in font has no Greek, so a few symbols are spelled out."""
+    for sym, word in (("ζ", "zeta"), ("θ", "theta"), ("φ", "phi"), ("×", "x"), ("…", "...")):
+        text = text.replace(sym, word)
+    if text:
+        p.add_text(text, position=position, font_size=size, color="black")
+
+
+def render_cloud_png(points_mm: np.ndarray, colors: np.ndarray | None, out_png: str | os.PathLike, title: str = "",
+                     polylines: Sequence[np.ndarray] | None = None, views: Sequence[tuple[float, float]] = (FRONT, OBLIQUE),
+                     view_titles: Sequence[str] = ("front (x-z)", "oblique"), window_px: Sequence[int] = WINDOW_PX,
+                     point_size: float = 2.5, max_points: int = MAX_POINTS) -> Path:
+    """A point cloud from ``views`` side by side.
+
+    points_mm: (N, 3) world mm.  colors: (N, 3) uint8 or float 0-1, or None to colour by height z.
+    polylines: optional curves drawn on top (e.g. the fitted ellipses), each (K, 3) mm.
+    """
+    pts, cols = subsample(points_mm, colors, max_points)
+    if len(pts) == 0:
+        raise ValueError("render_cloud_png: no points")
+    bounds = _bounds(pts, *(polylines or ()))
+    p = plotter(window_px, shape=(1, len(views)))
+    for k, view in enumerate(views):
+        p.subplot(0, k)
+        _add_points(p, pts, cols, point_size)
+        _add_polylines(p, polylines)
+        set_camera(p, bounds, view, zoom=1.05)
+        _label(p, title if k == 0 else "", "upper_left", 11)
+        _label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
+    return _save(p, out_png)
+
+
+def render_mesh_on_cloud_png(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, out_png: str | os.PathLike,
+                             title: str = "", point_colors: np.ndarray | None = None,
+                             views: Sequence[tuple[float, float]] = (FRONT, OBLIQUE, (90.0, 8.0)),
+                             view_titles: Sequence[str] = ("front", "oblique", "back"),
+                             window_px: Sequence[int] = WINDOW_PX, mesh_color=MESH_COLOR, mesh_opacity: float = 0.35,
+                             point_size: float = 2.0, max_points: int = MAX_POINTS) -> Path:
+    """A triangle mesh (e.g. the folded orthosis) drawn see-through with its edges over a point cloud (the arm).
+
+    vertices: (V, 3) mm, faces: (F, 3) int; points: (N, 3) mm, grey unless ``point_colors`` is given.
+    """
+    pts, cols = subsample(points, point_colors, max_points)
+    mesh = _mesh(vertices, faces)
+    edges = mesh.extract_all_edges()
+    bounds = _bounds(np.asarray(vertices).reshape(-1, 3), pts)
+    p = plotter(window_px, shape=(1, len(views)))
+    for k, view in enumerate(views):
+        p.subplot(0, k)
+        if len(pts):
+            _add_points(p, pts, cols, point_size, color=None if cols is not None else POINT_COLOR)
+        p.add_mesh(mesh, color=mesh_color, opacity=mesh_opacity, smooth_shading=False)
+        p.add_mesh(edges, color=(0.45, 0.2, 0.0), line_width=2.0, lighting=False)
+        set_camera(p, bounds, view, zoom=1.05)
+        _label(p, title if k == 0 else "", "upper_left", 11)
+        _label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
+    return _save(p, out_png)
+
+
+def _rgb(colour) -> tuple[float, float, float]:
+    c = np.asarray(colour, dtype=np.float64).ravel()[:3]
+    return tuple(float(x) for x in (c / 255.0 if c.max() > 1.0 else c))
+
+
+def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, object, str]],
+                              tray_mm: Sequence[float], out_png: str | os.PathLike, title: str = "",
+                              window_px: Sequence[int] = WINDOW_PX) -> Path:
+    """Printable bodies lying on the printer tray: top view of the whole tray and an oblique close-up.
+
+    bodies: [(vertices (N, 3) tray-frame mm, triangles (M, 3), colour rgb(a) 0-255 or 0-1, name)];
+    tray_mm: (x, y[, z]) build plate size, the tray spans [0, x] x [0, y] at z = 0.
+    """
+    import pyvista as pv
+
+    if not bodies:
+        raise ValueError("render_bodies_on_tray_png: no bodies")
+    tray = pv.Box(bounds=(0.0, float(tray_mm[0]), 0.0, float(tray_mm[1]), -2.0, 0.0))
+    meshes = [(_mesh(v, f), _rgb(c), name) for v, f, c, name in bodies]
+    part = _bounds(*[m.points for m, _, _ in meshes])
+    p = plotter(window_px, shape=(1, 2))
+    for k in (0, 1):
+        p.subplot(0, k)
+        p.add_mesh(tray, color=(0.72, 0.76, 0.80), opacity=1.0 if k == 0 else 0.5)
+        for mesh, colour, name in meshes:
+            p.add_mesh(mesh, color=colour, smooth_shading=False, specular=0.1)
+        if k == 0:
+            set_camera(p, tray.bounds, TOP, zoom=1.0, parallel=True)
+            aspect = 0.5 * window_px[0] / window_px[1]          # width / height of one of the two views
+            p.camera.parallel_scale = 0.55 * max(float(tray_mm[1]), float(tray_mm[0]) / aspect)
+            _label(p, title or "flat on the tray (top view)", "upper_left", 11)
+            _label(p, ",  ".join(name for _, _, name in meshes), "lower_left", 9)
+        else:
+            set_camera(p, part, OBLIQUE, zoom=1.1)
+            _label(p, "oblique view, true thickness", "upper_left", 10)
+    return _save(p, out_png)
+
+
+def ellipse_polyline(center_mm: Sequence[float], theta_rad: float, a_mm: float, b_mm: float, n: int = 96) -> np.ndarray:
+    """A closed (n + 1, 3) polyline of the ellipse at height center_mm[2] (for ``polylines``)."""
+    t = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    x, y = a_mm * np.cos(t), b_mm * np.sin(t)
+    c, s = np.cos(theta_rad), np.sin(theta_rad)
+    return np.column_stack([center_mm[0] + c * x - s * y, center_mm[1] + s * x + c * y, np.full_like(t, center_mm[2])])

@@ -1,0 +1,54 @@
+# Phase 2 (§3.2-3.3): optimise the Yoshimura crease pattern around the cut
+# ellipses S (Eq. 6-10), develop it flat with the overlap column, assign creases
+# and write design.json, the folded mesh, a 1:1 SVG and the FOLD file.
+# With design.select: auto the cuts, n and w come from the sweep's winner
+# (selected.json, written by rules/sweep.smk).  `params.options` carries the
+# whole design section, so changing any design.* value reruns this rule.
+# Captions are resolved relative to this file, hence ../../report/.
+
+DESIGN_DIR = f"results/{CASE}/design"
+
+
+def design_inputs(wildcards):
+    """ellipses.json, plus the sweep's selected.json when the design is chosen automatically."""
+    inputs = {"ellipses": f"results/{CASE}/ellipses.json"}
+    if config["design"].get("select", "manual") == "auto":
+        inputs["selected"] = f"results/{CASE}/sweep/selected.json"
+    return inputs
+
+
+rule design:
+    input:
+        unpack(design_inputs),
+    output:
+        design=f"{DESIGN_DIR}/design.json",
+        folded=f"{DESIGN_DIR}/folded.ply",
+        svg=f"{DESIGN_DIR}/crease_pattern.svg",
+        fold=f"{DESIGN_DIR}/crease_pattern.fold",
+        figure=report(
+            f"{DESIGN_DIR}/design.png",
+            caption="../../report/design_pattern.rst",
+            category="Design",
+        ),
+    params:
+        options=json.dumps(config["design"], sort_keys=True),
+        out_dir=DESIGN_DIR,
+        selected=lambda wildcards, input: f"--selected {input.selected}" if "selected" in input.keys() else "",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    log:
+        f"logs/{CASE}/design.log",
+    shell:
+        "orthosis --log {log} design --ellipses {input.ellipses:q} --out-dir {params.out_dir:q} "
+        "--options {params.options:q} {params.selected}"
+
+
+FINAL_OUTPUTS += [
+    f"{DESIGN_DIR}/design.json",
+    f"{DESIGN_DIR}/folded.ply",
+    f"{DESIGN_DIR}/crease_pattern.svg",
+    f"{DESIGN_DIR}/crease_pattern.fold",
+    f"{DESIGN_DIR}/design.png",
+]

@@ -1,0 +1,112 @@
+"""sweep-shard / sweep-gather end to end on a small grid, and the rules under Snakemake."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from pipeline.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "slurm"))
+from synthetic_case import write_case  # noqa: E402
+
+OPTS = {"limit": 12, "shards": 3, "tol_length_mm": 20, "tol_developability_deg": 1, "runners_up": 2}
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sweep")
+    ellipses, cloud = write_case(d)
+    opts = json.dumps(OPTS)
+    shards = []
+    for i in range(3):
+        out = d / "shards" / f"{i}.csv"
+        assert main(["sweep-shard", "--ellipses", str(ellipses), "--shard", str(i), "--shards", "3",
+                     "--options", opts, "--out", str(out)]) == 0
+        shards.append(out)
+    figs = {k: d / f"{k}.png" for k in ("violations", "counts", "top")}
+    gather = ["sweep-gather", "--shards-csv", *map(str, shards), "--ellipses", str(ellipses), "--cloud", str(cloud),
+              "--options", opts, "--designs", str(d / "designs.csv"), "--selected", str(d / "selected.json"),
+              "--fig-violations", str(figs["violations"]), "--fig-counts", str(figs["counts"]), "--fig-top", str(figs["top"])]
+    assert main(gather) == 0
+    return {"dir": d, "ellipses": ellipses, "cloud": cloud, "shards": shards, "opts": opts, "gather": gather, "figs": figs}
+
+
+def test_gather_writes_table_selection_and_figures(swept):
+    d = swept["dir"]
+    df = pd.read_csv(d / "designs.csv")
+    assert df["design_id"].tolist() == list(range(12))
+    sel = json.loads((d / "selected.json").read_text())
+    w = sel["winner"]
+    assert w is not None and 0 <= w["design_id"] < 12 and len(sel["runners_up"]) == 2
+    assert w["heights_mm"][0] == 30 and w["heights_mm"][-1] == 250 and w["polygon_degree"] in (5, 6, 7)
+    assert set(w["metrics"]) >= {"twist_deg", "spike_excess", "concave_share", "spacing_cv", "surface_distance_mm",
+                                 "protrusion_share", "mean_length_violation_mm", "mean_developability_violation_deg"}
+    assert sel["counts"]["evaluated"] == 12 and sel["counts"]["grid"]["designs"] == 36876
+    assert df.loc[df.design_id == w["design_id"], "rank"].item() == 1
+    assert sel["explanation"].startswith(f"{sel['counts']['passed']} of 12")
+    for f in swept["figs"].values():
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_shards_and_selection_are_deterministic(swept, tmp_path):
+    again = tmp_path / "0.csv"
+    assert main(["sweep-shard", "--ellipses", str(swept["ellipses"]), "--shard", "0", "--shards", "3",
+                 "--options", swept["opts"], "--out", str(again)]) == 0
+    a, b = (pd.read_csv(p).drop(columns="runtime_s") for p in (swept["shards"][0], again))
+    pd.testing.assert_frame_equal(a, b)
+    sel = tmp_path / "selected.json"
+    args = list(swept["gather"])
+    args[args.index("--selected") + 1] = str(sel)
+    args[args.index("--designs") + 1] = str(tmp_path / "designs.csv")
+    assert main(args[: args.index("--fig-violations")]) == 0
+    first, second = (json.loads(p.read_text()) for p in (swept["dir"] / "selected.json", sel))
+    assert first["winner"] == second["winner"] and first["runners_up"] == second["runners_up"]
+
+
+def test_gather_rejects_incomplete_or_foreign_shards(swept, tmp_path, capsys):
+    args = list(swept["gather"][: swept["gather"].index("--fig-violations")])
+    i = args.index("--shards-csv")
+    missing = args[: i + 1] + [str(swept["shards"][0]), str(swept["shards"][1])] + args[i + 4:]
+    missing[missing.index("--designs") + 1] = str(tmp_path / "d.csv")
+    assert main(missing) == 2
+    assert "missing" in capsys.readouterr().err
+    foreign = list(args)
+    foreign[foreign.index("--options") + 1] = json.dumps(OPTS | {"polygon_degrees": [6, 7]})
+    foreign[foreign.index("--designs") + 1] = str(tmp_path / "d.csv")
+    assert main(foreign) == 2
+    assert "expected shards of the same ellipses and sweep options" in capsys.readouterr().err
+    assert main(["sweep-shard", "--ellipses", str(swept["ellipses"]), "--shard", "0", "--options", "{bad",
+                 "--out", str(tmp_path / "x.csv")]) == 2
+    assert "--options: not valid JSON" in capsys.readouterr().err
+    assert not (tmp_path / "d.csv").exists() and not (tmp_path / "x.csv").exists()
+
+
+def _snakemake(args, cwd=REPO):
+    env = dict(os.environ)
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.run([sys.executable, "-m", "snakemake", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_rules_run_locally_with_the_default_profile(tmp_path):
+    write_case(tmp_path / "results" / "sweep_demo")
+    cfg = tmp_path / "config.yaml"
+    cfg.write_text((REPO / "tests/slurm/config.yaml").read_text().replace("limit: 24", "limit: 6"))
+    common = ["-s", "tests/slurm/Snakefile", "--directory", str(tmp_path), "--configfile", str(cfg)]
+    dry = _snakemake(common + ["-n", "--workflow-profile", "profiles/slurm"])   # the Slurm profile parses
+    assert dry.returncode == 0, dry.stderr[-2000:]
+    assert "sweep_shard         2" in dry.stdout
+    run = _snakemake(common + ["--workflow-profile", "profiles/default"])
+    assert run.returncode == 0, run.stderr[-3000:]
+    sel = json.loads((tmp_path / "results/sweep_demo/sweep/selected.json").read_text())
+    assert sel["counts"]["evaluated"] == 6
+    assert (tmp_path / "logs/sweep_demo/sweep_shard_1.log").is_file()

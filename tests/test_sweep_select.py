@@ -1,0 +1,174 @@
+"""Selection metrics, surface probe, filter, score, branch and bound, determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from design.ellipse_set import EllipseSet
+from design.select import SurfaceProbe, geometry_metrics, select
+from design.sweep_grid import SweepOptions
+
+
+def rings(a, b, theta, heights):
+    h = np.asarray(heights, float)
+    k = len(h)
+    return EllipseSet(h, np.c_[np.zeros(k), np.zeros(k), h], np.full(k, theta) if np.ndim(theta) == 0 else theta,
+                      np.full(k, a), np.full(k, b))
+
+
+def tangent_polygons(r, phi):
+    """World vertices (ζ, n, 3) of tangent polygons with eccentric angles phi (ζ, n)."""
+    from design.yoshimura import polygon_vertices
+
+    return polygon_vertices(np.asarray(phi, float), r)
+
+
+def staggered_phi(zeta, n, extra_turn=0.0):
+    """Evenly spaced tangents, each ring half a step on (the Yoshimura stagger), plus extra_turn per ring."""
+    c = np.arange(zeta)[:, None]
+    return 2 * np.pi * np.arange(n)[None, :] / n + c * (np.pi / n + extra_turn)
+
+
+def test_regular_staggered_circles_are_clean():
+    r = rings(30, 30, 0.0, [30, 70, 110, 150])
+    m = geometry_metrics(tangent_polygons(r, staggered_phi(4, 6)), r)
+    assert m["twist_deg"] == pytest.approx(0, abs=1e-9)
+    assert m["spike_excess"] == pytest.approx(0, abs=1e-12)
+    assert m["concave_share"] == 0 and m["max_concave_deg"] == pytest.approx(0, abs=1e-9)
+    assert m["spacing_cv"] == pytest.approx(0)
+    assert m["sharpest_corner_deg"] == pytest.approx(120)
+    assert m["spike_mm"] == pytest.approx(30 / math.cos(math.pi / 6) - 30)
+
+
+def test_twist_is_the_band_rotation_beyond_the_ellipse_rotation():
+    circles = rings(30, 30, 0.0, [30, 70, 110])
+    m = geometry_metrics(tangent_polygons(circles, staggered_phi(3, 6, np.deg2rad(8))), circles)
+    assert m["twist_deg"] == pytest.approx(8, abs=1e-6)
+    # elongated ellipses turning by 8 deg a ring, polygons turning with them: no twist
+    theta = np.deg2rad([0.0, 8.0, 16.0])
+    turning = rings(40, 25, theta, [30, 70, 110])
+    m = geometry_metrics(tangent_polygons(turning, staggered_phi(3, 6)), turning)
+    assert m["twist_deg"] < 1e-6
+    # ... a polygon that stays put while those ellipses turn is within [0, 8] deg too
+    still = rings(40, 25, 0.0, [30, 70, 110])
+    m_still = geometry_metrics(tangent_polygons(still, staggered_phi(3, 6)), turning)
+    assert m_still["twist_deg"] < 1e-6
+    # ... but polygons turned 20 deg a ring against them (-12 deg in the world) twist by 12 deg
+    against = geometry_metrics(tangent_polygons(turning, staggered_phi(3, 6, np.deg2rad(-20))), turning)
+    assert against["twist_deg"] == pytest.approx(12, abs=0.5)
+
+
+def test_spike_excess_measures_the_largest_gap():
+    r = rings(30, 20, 0.3, [30, 70])
+    phi = np.tile(np.deg2rad([0, 50, 100, 150, 240, 300]), (2, 1))   # largest gap 90 deg, n = 6
+    m = geometry_metrics(tangent_polygons(r, phi), r)
+    assert m["spike_excess"] == pytest.approx(math.cos(math.pi / 6) / math.cos(math.radians(45)) - 1)
+
+
+def test_dented_vertex_makes_concave_folds():
+    r = rings(30, 30, 0.0, [30, 70, 110])
+    P = tangent_polygons(r, staggered_phi(3, 6))
+    P[1, 2, :2] *= 0.4                      # push one middle-ring vertex inside its ring's chord
+    m = geometry_metrics(P, r)
+    assert m["concave_share"] == pytest.approx(4 / 24) and m["max_concave_deg"] > 5   # 4 of 24 zig-zag folds
+
+
+def test_spacing_cv():
+    r = rings(30, 30, 0.0, [30, 60, 150])
+    m = geometry_metrics(tangent_polygons(r, staggered_phi(3, 5)), r)
+    assert m["spacing_cv"] == pytest.approx(np.std([30, 90]) / 60)
+
+
+def cylinder_cloud(radius, z0=30, z1=150, nz=60, nt=90):
+    t = np.linspace(0, 2 * np.pi, nt, endpoint=False)
+    z = np.linspace(z0, z1, nz)
+    T, Z = np.meshgrid(t, z)
+    return np.c_[radius * np.cos(T).ravel(), radius * np.sin(T).ravel(), Z.ravel()]
+
+
+def test_surface_probe_inside_outside_and_against_raycasting():
+    r = rings(30, 30, 0.0, [30, 70, 110, 150])
+    P = tangent_polygons(r, staggered_phi(4, 8))
+    inner = SurfaceProbe(cylinder_cloud(29.0), max_points=3000)
+    m = inner.metrics(P)
+    assert m["protrusion_share"] == 0 and m["surface_points"] > 1000
+    assert 1.0 < m["surface_distance_mm"] < 30 / math.cos(math.pi / 8) - 29 + 1e-9
+    ref = inner.metrics_raycast(P)
+    assert ref["protrusion_share"] == 0
+    assert m["surface_distance_mm"] == pytest.approx(ref["surface_distance_mm"], rel=0.05)
+    assert m["surface_distance_mm"] >= ref["surface_distance_mm"] - 1e-3        # in-plane distance bounds 3D
+    outer = SurfaceProbe(cylinder_cloud(40.0), max_points=3000)
+    assert outer.metrics(P)["protrusion_share"] == 1.0
+    assert outer.metrics_raycast(P)["protrusion_share"] == 1.0
+
+
+def table(n_rows=40, seed=0):
+    rng = np.random.default_rng(seed)
+    df = pd.DataFrame({
+        "design_id": np.arange(n_rows), "zeta": rng.choice([5, 6, 7], n_rows),
+        "heights_mm": "30.0;100.0;250.0", "polygon_degree": 5, "w_length": 10.0, "w_developability": 1.0,
+        "mean_length_violation_mm": rng.uniform(0, 0.8, n_rows), "mean_developability_violation_deg": rng.uniform(0, 1.5, n_rows),
+        "twist_deg": rng.uniform(0, 40, n_rows), "spike_excess": rng.uniform(0, 0.5, n_rows),
+        "concave_share": rng.uniform(0, 0.1, n_rows), "spacing_cv": rng.uniform(0, 0.6, n_rows),
+        "error": "", "vertices_mm": ""})
+    surface = {k: {"surface_distance_mm": float(v), "protrusion_share": float(w)}
+               for k, v, w in zip(df.design_id, rng.uniform(1, 4, n_rows), rng.uniform(0, 0.1, n_rows))}
+    return df, surface
+
+
+def full_scores(df, surface, opts):
+    score = np.zeros(len(df))
+    for m, s in opts.score.items():
+        if s["weight"] > 0:
+            vals = df[m].to_numpy() if m in df else np.array([surface[k][m] for k in df.design_id])
+            score += s["weight"] * vals / s["scale"]
+    return score
+
+
+def test_select_equals_brute_force_and_is_deterministic():
+    df, surface = table()
+    opts = SweepOptions(runners_up=3)
+    calls = []
+
+    def probe(row):
+        calls.append(int(row["design_id"]))
+        return surface[int(row["design_id"])]
+
+    sel, out = select(df, opts, {}, probe)
+    mask = (df.mean_length_violation_mm <= 0.5) & (df.mean_developability_violation_deg <= 1.0)
+    cand = df[mask]
+    brute = full_scores(cand, surface, opts)
+    order = np.lexsort((cand.design_id.to_numpy(), np.round(brute, 9)))
+    want = cand.design_id.to_numpy()[order[:4]].tolist()
+    got = [sel["winner"]["design_id"]] + [r["design_id"] for r in sel["runners_up"]]
+    assert got == want
+    assert sel["winner"]["score"] == pytest.approx(brute[order[0]], abs=1e-8)
+    assert sel["counts"]["passed"] == int(mask.sum())
+    assert len(set(calls)) < mask.sum()                    # branch and bound skipped some ray casts
+    assert out.loc[out.design_id == want[0], "rank"].item() == 1
+    assert "winner" in sel["explanation"] and "runner-up" in sel["explanation"]
+    sel2, _ = select(df.sample(frac=1, random_state=1), opts, {}, probe)   # row order does not matter
+    assert sel2["winner"] == sel["winner"] and sel2["runners_up"] == sel["runners_up"]
+
+
+def test_ties_go_to_the_lowest_design_id():
+    df, surface = table(6)
+    df[["mean_length_violation_mm", "mean_developability_violation_deg", "twist_deg", "spike_excess",
+        "concave_share", "spacing_cv"]] = 0.1
+    df["design_id"] = [9, 4, 7, 2, 8, 5]
+    sel, _ = select(df, SweepOptions(), {}, None)
+    assert sel["winner"]["design_id"] == 2
+    assert [r["design_id"] for r in sel["runners_up"]] == [4, 5, 7, 8]
+    assert set(sel["dropped_metrics"]) == {"surface_distance_mm", "protrusion_share"}
+
+
+def test_nothing_passes_the_filter():
+    df, _ = table(5)
+    df["mean_developability_violation_deg"] = 5.0
+    sel, out = select(df, SweepOptions(), {}, None)
+    assert sel["winner"] is None and sel["runners_up"] == []
+    assert "No design" in sel["explanation"] and not out.passes_filter.any()
