@@ -3,21 +3,25 @@
 The paper solves min sum_c (area(polygon_c) - area(e_c))^2 subject to
 w1 max(0, tol_L - L_{c,i}) = 0 and w2 max(0, |2 pi - sum_k alpha_{c,i,k}| - tol_F) = 0
 with MATLAB's interior point and numerical gradients (mean 34.9 s a design).
-Here the same problem is a penalised least-squares problem
+Here the same problem is a penalised least-squares problem in phi (ζ n unknowns):
 
-    r = [ (area_c - pi a_c b_c) / (pi a_c b_c)                      (ζ)       relative area excess
-          PENALTY w1 max(0, tol_L - L_{c,i})             [mm]          (ζ n)     Eq. 10c
-          PENALTY w2 max(0, |360 - sum_k alpha| - tol_F)  [deg]         (n(ζ-2))  Eq. 10d ]
+    f = 1/2 sum_c r_A,c^2 + 1/2 (P w1)^2 sum max(0, tol_L - L_{c,i})^2          [mm]   Eq. 10c
+                          + 1/2 (P w2)^2 sum max(0, |360 - sum_k alpha| - tol_F)^2  [deg]  Eq. 10d
 
-minimised by Levenberg-Marquardt with the analytic Jacobian, vectorised over
-all rings and vertices.  Every step keeps the polygons enveloping their
-ellipses (gaps in [GAP_MIN, pi - GAP_MARGIN], Eq. 10b as read in METHOD_NOTES §2):
-a step that would leave that set is rejected and the damping raised, so
-ordering holds at every iterate without re-parametrising phi.
+with r_A,c = area excess / area of ellipse c (Eq. 10a, made scale-free) and
+P = design.tolerances.PENALTY.  It is minimised by a Levenberg-Marquardt
+method whose local model keeps the hinges exact on the linearised lengths and
+angle sums (solved by a few semi-smooth Newton steps, Cholesky each), with the
+analytic Jacobian and the exact Hessian of the area term, vectorised over all
+rings and vertices.  Every iterate keeps each polygon around its ellipse
+(gaps in [GAP_MIN, pi - GAP_MARGIN], Eq. 10b as read in METHOD_NOTES §2): a step
+that would leave that set is refused and the damping raised.
 
 The initial guess is the minimum-area polygon of every ellipse (evenly spaced
 eccentric angles), each ring turned so that its vertices sit, in world polar
-angle, half a step after the ring below: the Yoshimura stagger.
+angle, half a step after the ring below: the Yoshimura stagger.  The metrics
+are the paper's (METHOD_NOTES §2), computed independently of the solver from
+design.yoshimura.
 """
 
 from __future__ import annotations
@@ -49,7 +53,10 @@ class DesignOptions:
     developability violations (w1 per mm, w2 per degree, so (1, 1) weighs 1 mm
     like 1 deg); tol_length_mm: shortest allowed polygon side; tol_developability_deg:
     allowed |360 deg - sum of sector angles|; max_evaluations_per_cut: the
-    evaluation budget is this times ζ (the paper's 300 ζ).
+    evaluation budget of one start is this times ζ (the paper's 300 ζ);
+    starts: number of initial guesses (ring 0 turned by k/starts of a step),
+    the lowest cost wins.  One start takes about 20 ms; on the bundled arm four
+    starts bring a third more designs within the paper's filter.
     """
 
     polygon_degree: int = 5
@@ -57,6 +64,7 @@ class DesignOptions:
     tol_length_mm: float = 20.0
     tol_developability_deg: float = 1.0
     max_evaluations_per_cut: int = 300
+    starts: int = 1
 
     def __post_init__(self):
         object.__setattr__(self, "weights", tuple(self.weights) if np.ndim(self.weights) else self.weights)
@@ -77,9 +85,10 @@ class DesignOptions:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v) or v <= 0:
                 raise InputError(f"{prefix}.{key}: {v!r} is not accepted; expected a number > 0")
-        m = self.max_evaluations_per_cut
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
-            raise InputError(f"{prefix}.max_evaluations_per_cut: {m!r} is not accepted; expected an integer >= 1")
+        for key in ("max_evaluations_per_cut", "starts"):
+            m = getattr(self, key)
+            if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
+                raise InputError(f"{prefix}.{key}: {m!r} is not accepted; expected an integer >= 1")
 
     @classmethod
     def from_dict(cls, d: dict, prefix: str = "design") -> "DesignOptions":
@@ -310,7 +319,7 @@ class _Model:
         # only the sides within reach can switch their hinge on (Problem.derivatives)
         self.rows_l = prob.rows_l
         self.Al, self.vl0r = -dL, prob.tol_len - L[self.rows_l]
-        self.sets = sets   # active developability sets of the last step: the warm start
+        self.sets = sets   # active developability sets (+1 / -1 / 0) of the last step: the warm start
         self.has_l = len(self.rows_l) > 0
         self.q0 = self.value(np.zeros_like(self.g0))
         self.q_last = self.q0   # q at the step minimise() returned last
@@ -337,7 +346,8 @@ class _Model:
         """
         zero = np.zeros_like(self.g0)
         q0 = self.q0
-        Hd = self.H0 + damping * np.eye(len(self.g0))
+        Hd = self.H0.copy()
+        Hd.flat[::len(self.g0) + 1] += damping
         starts = (self.sets, None) if self.sets is not None else (None,)
         first = None
         for warm in starts:
@@ -361,38 +371,47 @@ class _Model:
         return zero
 
     def _newton(self, Hd: np.ndarray, warm):
-        """Semi-smooth Newton from s = 0 (or from the active sets ``warm``) -> (s, first step, sets)."""
+        """Semi-smooth Newton from s = 0 (or from the active sets ``warm``) -> (s, first step, sets).
+
+        The developability hinge of vertex v is on above (+1) or below (-1) the
+        tolerance band (``state``); only the rows that are on enter the matrix.
+        """
         p = self.prob
-        wL2, wD2, tol = p.wL ** 2, p.wD ** 2, p.tol_dev
+        wD2, tol = p.wD ** 2, p.tol_dev
         B, d0 = self.B, self.d0
-        s = np.zeros_like(self.g0)
-        first, prev = None, None
+        s = first = None
+        prev = None
         for _ in range(MAX_INNER):
             if warm is not None:
-                (up, lo), warm = warm, None
+                state, warm = warm, None
             else:
-                dd = d0 + B @ s
-                up, lo = dd > tol, dd < -tol
-            act_l = (self.vl0r + self.Al @ s) > 0 if self.has_l else None
-            key = up.tobytes() + lo.tobytes() + (act_l.tobytes() if self.has_l else b"")
+                dd = d0 if s is None else d0 + B @ s
+                state = (dd > tol).astype(np.int8) - (dd < -tol)
+            if self.has_l:
+                act_l = (self.vl0r + (self.Al @ s if s is not None else 0.0)) > 0
+                key = state.tobytes() + act_l.tobytes()
+            else:
+                key = state.tobytes()
             if key == prev:
                 break
             prev = key
-            act = up | lo
-            Ba = B[act]
-            H = Hd + wD2 * (Ba.T @ Ba)
-            rhs = wD2 * (Ba.T @ (np.where(up[act], tol, -tol) - d0[act])) - self.g0
+            on = state != 0
+            Ba = B[on]
+            H = Ba.T @ Ba
+            H *= wD2
+            H += Hd
+            rhs = wD2 * (Ba.T @ (tol * state[on] - d0[on])) - self.g0
             if self.has_l and act_l.any():
                 Aa = self.Al[act_l]
-                H += wL2 * (Aa.T @ Aa)
-                rhs -= wL2 * (Aa.T @ self.vl0r[act_l])
-            _, s, info = _dposv(H, rhs)
+                H += p.wL ** 2 * (Aa.T @ Aa)
+                rhs -= p.wL ** 2 * (Aa.T @ self.vl0r[act_l])
+            _, s, info = _dposv(H.T, rhs, overwrite_a=1)   # H.T: the same symmetric matrix, Fortran order
             if info != 0:
                 return None, None, None
             if first is None:
                 first = s
         dd = d0 + B @ s
-        return s, first, (dd > tol, dd < -tol)
+        return s, first, (dd > tol).astype(np.int8) - (dd < -tol)
 
 
 def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):
@@ -402,7 +421,7 @@ def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):
     the model steps of :class:`_Model`.  A step that would leave the envelope
     set is refused and the damping raised.  Stops when an accepted step gains
     less than SOLVER_FTOL of the cost and the model predicts no more, or when
-    no damping gives model progress.  Returns x, cost, n_evaluations (value
+    no damping up to LM_STALL_FACTOR times the smallest used gives model progress.  Returns x, cost, n_evaluations (value
     evaluations; each accepted one also costs one derivative evaluation), converged.
     """
     x = x0.copy()
@@ -541,7 +560,15 @@ def optimize_design(rings, opts: DesignOptions, phi0_rad: np.ndarray | None = No
             raise InputError("phi0_rad: the initial tangent angles do not envelope their ellipses; "
                              "expected increasing angles with gaps below pi")
     prob = _Problem(rings, opts)
-    x, cost, n_eval, converged = _solve(prob, phi0.ravel(), opts.max_evaluations_per_cut * zeta)
+    budget = opts.max_evaluations_per_cut * zeta
+    x, cost, n_eval, converged = _solve(prob, phi0.ravel(), budget)
+    # more starts: ring 0 turned by fractions of a step (the problem has many
+    # local minima; the lowest cost wins, so more starts are never worse)
+    for k in range(1, opts.starts if phi0_rad is None else 1):
+        xk, ck, ek, convk = _solve(prob, initial_guess(rings, n, 2.0 * np.pi / n * k / opts.starts).ravel(), budget)
+        n_eval += ek
+        if ck < cost:
+            x, cost, converged = xk, ck, convk
     phi = x.reshape(zeta, n)
     # canonical form: phi_{c,0} in [0, 2 pi) (the same polygon, only the labels' 2 pi)
     phi = phi - 2.0 * np.pi * np.floor(phi[:, :1] / (2.0 * np.pi))

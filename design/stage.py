@@ -42,6 +42,7 @@ class StageOptions:
     tol_length_mm: float = 20.0
     tol_developability_deg: float = 1.0
     max_evaluations_per_cut: int = 300     # optimiser budget (the sweep passes the same key)
+    starts: int = 1                        # optimiser starts (keep equal to the sweep's for the same winner)
 
     @classmethod
     def from_dict(cls, d: dict) -> "StageOptions":
@@ -62,7 +63,7 @@ class StageOptions:
     def design_options(self) -> DesignOptions:
         return DesignOptions(polygon_degree=self.polygon_degree, weights=tuple(self.weights),
                              tol_length_mm=self.tol_length_mm, tol_developability_deg=self.tol_developability_deg,
-                             max_evaluations_per_cut=self.max_evaluations_per_cut)
+                             max_evaluations_per_cut=self.max_evaluations_per_cut, starts=self.starts)
 
 
 def apply_selection(opts: StageOptions, selected_json: str | os.PathLike | None) -> StageOptions:
@@ -85,7 +86,7 @@ def apply_selection(opts: StageOptions, selected_json: str | os.PathLike | None)
     return StageOptions(select="auto", heights_mm=tuple(win["heights_mm"]), polygon_degree=win["polygon_degree"],
                         weights=tuple(win["weights"]), tol_length_mm=opts.tol_length_mm,
                         tol_developability_deg=opts.tol_developability_deg,
-                        max_evaluations_per_cut=opts.max_evaluations_per_cut)
+                        max_evaluations_per_cut=opts.max_evaluations_per_cut, starts=opts.starts)
 
 
 def validate(E: EllipseSet, opts: StageOptions) -> tuple[EllipseSet, DesignOptions]:

@@ -19,7 +19,7 @@ PENALTY = 1.0
 SOLVER_FTOL = 1e-3         # stop when an accepted step lowers the cost by less than this share (and predicts no more)
 SOLVER_XTOL_RAD = 1e-9     # ... or the step is shorter than this (max over phi)
 SOLVER_GTOL = 1e-12        # ... or the cost is this small
-LM_LAMBDA0 = 1e-3          # initial Levenberg-Marquardt damping (relative to max diag of the model Hessian)
+LM_LAMBDA0 = 0.1          # initial Levenberg-Marquardt damping (relative to max diag of the area Hessian)
 LM_LAMBDA_MAX = 1e12       # give up (converged to a non-improvable point) beyond this damping
 LM_STALL_FACTOR = 1e4      # a model step that gains nothing even with this much more damping: converged
 
@@ -29,3 +29,5 @@ HEIGHT_MATCH_MM = 1e-3     # a requested cut height matches a height of E within
 
 # -- flat development (design.unfold) -----------------------------------------
 FLAT_MAX_STRAIN_TARGET = 0.01   # the target: flat vs folded edge lengths within 1 %
+FLAT_SLP_ITERATIONS = 20        # minimax polish of the development (sequential LP steps)
+FLAT_SLP_RADIUS_MM = 2.0        # its initial trust region (max vertex move per step)

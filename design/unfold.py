@@ -30,6 +30,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from design.tolerances import FLAT_SLP_ITERATIONS, FLAT_SLP_RADIUS_MM
+
 
 
 @dataclass(frozen=True)
@@ -165,51 +167,61 @@ def _bfs_layout(faces: np.ndarray, lengths: dict, n_vertices: int) -> np.ndarray
     return pos
 
 
+def _strain_jacobian(p: np.ndarray, edges: np.ndarray, target: np.ndarray):
+    """Edge strains r (E,) = |p_i - p_j| / L_ij - 1 and dr/dp (E, 2V)."""
+    i, j = edges[:, 0], edges[:, 1]
+    d = p[i] - p[j]
+    ell = np.hypot(d[:, 0], d[:, 1])
+    g = d / (ell * target)[:, None]
+    rows = np.arange(len(edges))
+    J = np.zeros((len(edges), 2 * len(p)))
+    J[rows, 2 * i], J[rows, 2 * i + 1] = g[:, 0], g[:, 1]
+    J[rows, 2 * j], J[rows, 2 * j + 1] = -g[:, 0], -g[:, 1]
+    return ell / target - 1.0, J
+
+
 def _refine(pos0: np.ndarray, edges: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Least-squares development: edge strains r_e = |p_i - p_j| / L_ij - 1 made small.
+    """Development that keeps every edge length as well as the folded form allows.
 
     A pure triangle-by-triangle unfolding pushes all of the folded form's
-    residual non-developability into the last triangles placed; this spreads
-    it over every edge.  First sum r_e^2; then, since the target is on the
-    worst edge, sum (r_e (1 + (r_e / r0)^2))^2 with r0 half the worst strain
-    of the first pass, which behaves like a 6-norm for the large strains and
-    evens them out (typically a third lower maximum).  Gauge (rigid motions)
-    is left free: 'trf' copes with the rank deficiency.
+    residual non-developability into the last triangles placed.  First the
+    sum of squared edge strains is minimised (Gauss-Newton via least_squares),
+    then the worst strain itself (the quantity the target is on) by sequential
+    linear programming with a trust region: min t s.t. |r + J dp| <= t.
     """
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares, linprog
 
-    i, j = edges[:, 0], edges[:, 1]
     n_v = len(pos0)
-    rows = np.arange(len(edges))
-
-    def strain(x):
-        p = x.reshape(n_v, 2)
-        d = p[i] - p[j]
-        ell = np.hypot(d[:, 0], d[:, 1])
-        return ell / target - 1.0, d, ell
-
-    def solve(x0, r0):
-        def residual(x):
-            r = strain(x)[0]
-            return r if r0 is None else r * (1.0 + (r / r0) ** 2)
-
-        def jacobian(x):
-            r, d, ell = strain(x)
-            df = 1.0 if r0 is None else 1.0 + 3.0 * (r / r0) ** 2
-            g = d * (df / (ell * target))[:, None]
-            J = np.zeros((len(edges), 2 * n_v))
-            J[rows, 2 * i], J[rows, 2 * i + 1] = g[:, 0], g[:, 1]
-            J[rows, 2 * j], J[rows, 2 * j + 1] = -g[:, 0], -g[:, 1]
-            return J
-
-        return least_squares(residual, x0, jac=jacobian, method="trf", xtol=1e-12, ftol=1e-12,
-                             gtol=1e-12, max_nfev=200).x
-
-    x = solve(pos0.ravel(), None)
-    worst = float(np.abs(strain(x)[0]).max())
-    if worst > 1e-9:
-        x = solve(x, 0.5 * worst)
-    return x.reshape(n_v, 2)
+    x = least_squares(lambda x: _strain_jacobian(x.reshape(n_v, 2), edges, target)[0], pos0.ravel(),
+                      jac=lambda x: _strain_jacobian(x.reshape(n_v, 2), edges, target)[1],
+                      method="trf", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200).x
+    p = x.reshape(n_v, 2)
+    r, J = _strain_jacobian(p, edges, target)
+    worst, radius = float(np.abs(r).max()), FLAT_SLP_RADIUS_MM
+    m = len(edges)
+    c = np.zeros(2 * n_v + 1)
+    c[-1] = 1.0
+    ones = np.ones((m, 1))
+    for _ in range(FLAT_SLP_ITERATIONS):
+        if worst <= 1e-9 or radius < 1e-6:
+            break
+        bounds = [(-radius, radius)] * (2 * n_v) + [(0.0, None)]
+        bounds[0] = bounds[1] = (0.0, 0.0)          # pin one vertex (gauge)
+        lp = linprog(c, A_ub=np.block([[J, -ones], [-J, -ones]]), b_ub=np.concatenate([-r, r]),
+                     bounds=bounds, method="highs")
+        if lp.status != 0:
+            break
+        trial = p + lp.x[:-1].reshape(n_v, 2)
+        r_t, J_t = _strain_jacobian(trial, edges, target)
+        if np.abs(r_t).max() < worst:
+            gain = worst - float(np.abs(r_t).max())
+            p, r, J, worst = trial, r_t, J_t, float(np.abs(r_t).max())
+            radius *= 1.5
+            if gain < 1e-7:
+                break
+        else:
+            radius *= 0.3
+    return p
 
 
 def _orient(flat: np.ndarray, topo: FlatTopology) -> np.ndarray:

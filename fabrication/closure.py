@@ -24,15 +24,15 @@ from dataclasses import dataclass
 import numpy as np
 from manifold3d import CrossSection, FillRule, OpType
 
-from fabrication import CIRCLE_SEGMENTS, check_keys, enum, number
-from fabrication.embody import inradius_mm, inset_triangles
+from fabrication.options import check_keys, enum, number
+from fabrication.tolerances import CIRCLE_SEGMENTS, FIT_AREA_TOL_MM2
+from fabrication.embody import incentres_mm, inradius_mm, inset_triangles
 from fabrication.fold_io import CreasePattern, mate_faces
 from pipeline.log import get_logger
 
 log = get_logger("fabrication.closure")
 
 KINDS = ("holes", "slots", "none")
-FIT_AREA_TOL_MM2 = 1e-6     # a feature fits when less than this of it lies outside its allowed region
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ def closure_cutouts(pattern: CreasePattern, crease_width_mm: float, options: Clo
             if m < 0:
                 skipped.append({"face": int(f), "band": int(band), "reason": "no mate face found in the folded form"})
                 continue
-            centre = _incentre(tri[f])          # the panel's incentre: the most room all round
+            centre = incentres_mm(tri[f][None])[0]      # the panel's incentre: the most room all round
             outline_f = feature_outline(options.kind, centre, options)
             bary = _barycentric(outline_f, tri[f])
             outline_m = bary @ tri[m][corner[f]]
@@ -151,8 +151,3 @@ def closure_cutouts(pattern: CreasePattern, crease_width_mm: float, options: Clo
         return None, info
     return CrossSection.batch_boolean([CrossSection([o], FillRule.NonZero) for o in outlines], OpType.Add), info
 
-
-def _incentre(t: np.ndarray) -> np.ndarray:
-    """Incentre (2,) of a triangle (3, 2)."""
-    la, lb, lc = (np.linalg.norm(t[2] - t[1]), np.linalg.norm(t[0] - t[2]), np.linalg.norm(t[1] - t[0]))
-    return (la * t[0] + lb * t[1] + lc * t[2]) / (la + lb + lc)

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from manifold3d import CrossSection, JoinType, Manifold, OpType
 
-from fabrication import CUT_CLEARANCE_MM, INTERSECTION_REL, MIN_EDGE_MM, MIN_PANEL_AREA_MM2, MIN_RIM_MM, UNION_REL
+from fabrication.tolerances import (CIRCLE_SEGMENTS, CUT_CLEARANCE_MM, INTERSECTION_REL, MIN_EDGE_MM, MIN_PANEL_AREA_MM2,
+                                    MIN_RIM_MM, UNION_REL)
 from fabrication.fold_io import CreasePattern
 from pipeline.log import get_logger
 
@@ -78,22 +79,23 @@ def inset_triangles(tri_mm: np.ndarray, inset_mm: float) -> tuple[np.ndarray, np
     (r - inset) / r, r the inradius: identical to a mitred polygon offset, but exact and
     vectorised.  Returns (inset triangles (F, 3, 2), keep (F,) bool: inradius > inset).
     """
-    p0, p1, p2 = tri_mm[:, 0], tri_mm[:, 1], tri_mm[:, 2]
-    la = np.linalg.norm(p2 - p1, axis=1)          # side opposite corner 0
-    lb = np.linalg.norm(p0 - p2, axis=1)
-    lc = np.linalg.norm(p1 - p0, axis=1)
-    perimeter = la + lb + lc
-    incentre = (la[:, None] * p0 + lb[:, None] * p1 + lc[:, None] * p2) / perimeter[:, None]
-    cross = (p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1]) - (p2[:, 0] - p0[:, 0]) * (p1[:, 1] - p0[:, 1])
-    inradius = np.abs(cross) / perimeter                    # area / semi-perimeter
+    incentre = incentres_mm(tri_mm)
+    inradius = inradius_mm(tri_mm)
     keep = inradius > inset_mm
     ratio = np.where(keep, (inradius - inset_mm) / np.maximum(inradius, 1e-300), 0.0)
     out = incentre[:, None, :] + ratio[:, None, None] * (tri_mm - incentre[:, None, :])
     return out, keep
 
 
+def incentres_mm(tri_mm: np.ndarray) -> np.ndarray:
+    """Incentres (F, 2) mm of triangles (F, 3, 2): corners weighted by the opposite side lengths."""
+    p0, p1, p2 = tri_mm[:, 0], tri_mm[:, 1], tri_mm[:, 2]
+    w = np.stack([np.linalg.norm(p2 - p1, axis=1), np.linalg.norm(p0 - p2, axis=1), np.linalg.norm(p1 - p0, axis=1)], 1)
+    return np.einsum("fk,fkj->fj", w, tri_mm) / w.sum(axis=1, keepdims=True)
+
+
 def inradius_mm(tri_mm: np.ndarray) -> np.ndarray:
-    """Inradius (F,) mm of triangles (F, 3, 2)."""
+    """Inradius (F,) mm of triangles (F, 3, 2): area / semi-perimeter."""
     p0, p1, p2 = tri_mm[:, 0], tri_mm[:, 1], tri_mm[:, 2]
     perimeter = (np.linalg.norm(p2 - p1, axis=1) + np.linalg.norm(p0 - p2, axis=1)
                  + np.linalg.norm(p1 - p0, axis=1))
@@ -177,7 +179,8 @@ def _body(name: str, solid: Manifold, logger: logging.Logger = log) -> Body:
         solid = solid.simplify(MIN_EDGE_MM)
         verts, tris = arrays(solid)
         after = mesh_defects(verts, tris)
-        logger.info("embodiment: %s body had %s; collapsed edges below %.0e mm: %s", name, defects, MIN_EDGE_MM, after)
+        logger.info("embodiment: %s body: collapsed %d edge(s) shorter than %g mm (boolean crossings a hair "
+                    "apart); now %s", name, defects["short_edges"], MIN_EDGE_MM, after)
         if after["nonmanifold_edges"] or after["degenerate_triangles"]:
             raise RuntimeError(f"embodiment: the {name} body has coincident vertices that make it non-manifold "
                                f"once written ({after})")
@@ -201,6 +204,12 @@ def embody(pattern: CreasePattern, crease_width_mm: float, thickness_mm: float,
     """
     tri = pattern.flat_triangles()
     sheet = triangles_to_cross_section(tri)
+    face_area = 0.5 * np.abs((tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
+                             - (tri[:, 2, 0] - tri[:, 0, 0]) * (tri[:, 1, 1] - tri[:, 0, 1])).sum()
+    flat_overlap = float(face_area - sheet.area())      # > 0: faces overlap in the flat layout
+    if flat_overlap > MIN_PANEL_AREA_MM2:
+        logger.warning("embodiment: faces of the flat pattern overlap by %.1f mm^2 in total; the printed sheet "
+                       "merges them", flat_overlap)
     inset, keep = inset_triangles(tri, 0.5 * crease_width_mm)
     if not np.all(keep):
         logger.warning("embodiment: %d of %d faces are narrower than the crease width %.2f mm "
@@ -237,6 +246,7 @@ def embody(pattern: CreasePattern, crease_width_mm: float, thickness_mm: float,
     checks.update({"sheet_area_mm2": float(sheet.area()), "panel_area_mm2": float(panels.area()),
                    "crease_area_mm2": float(creases.area()), "faces": int(len(tri)),
                    "faces_without_panel": int((~keep).sum()), "slivers_dropped": int(dropped),
+                   "flat_face_overlap_mm2": flat_overlap,
                    "panels_genus": body_p.genus, "creases_genus": body_c.genus,
                    "panels_components": body_p.components, "creases_components": body_c.components})
     sheet_pieces = len(sheet.decompose())
@@ -269,8 +279,6 @@ def closing(cs: CrossSection, delta_mm: float) -> CrossSection:
 
 def offset(cs: CrossSection, delta_mm: float) -> CrossSection:
     """Round-joined offset of a CrossSection (grow > 0, shrink < 0)."""
-    from fabrication import CIRCLE_SEGMENTS
-
     if delta_mm == 0 or cs.is_empty():
         return cs
     return cs.offset(delta_mm, JoinType.Round, 2.0, CIRCLE_SEGMENTS)

@@ -35,7 +35,7 @@ import logging
 
 import numpy as np
 
-from fabrication import FOLD_ANGLE_MISMATCH_DEG
+from fabrication.tolerances import FOLD_ANGLE_MISMATCH_DEG
 from fabrication.fold_io import CreasePattern, folded_fold_angles_deg
 from pipeline.errors import InputError
 from pipeline.log import get_logger

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fabrication import MIN_FACE_AREA_MM2
+from fabrication.tolerances import COINCIDENT_MM, MIN_FACE_AREA_MM2
 from pipeline.errors import InputError
 
 ASSIGNMENTS = ("B", "M", "V", "F", "U")   # C (cut) and J (join) have no meaning for a printed sheet
@@ -242,8 +242,6 @@ def mate_faces(pattern: CreasePattern, tol_mm: float | None = None) -> tuple[np.
     Returns (mate (F,) int, -1 for non-overlap faces or where none was found;
     corner (F, 3) int: corner k of the overlap face coincides with corner corner[f, k] of its mate).
     """
-    from fabrication import COINCIDENT_MM
-
     tol = COINCIDENT_MM * max(1.0, float(np.ptp(pattern.folded_mm))) if tol_mm is None else tol_mm
     tri = pattern.folded_triangles()                                     # (F, 3, 3)
     overlap = np.flatnonzero(pattern.face_overlap)

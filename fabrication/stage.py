@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from manifold3d import CrossSection, OpType
 
-from fabrication import boolean, check_keys, enum, number, vector
+from fabrication.options import boolean, check_keys, enum, number, vector
 from fabrication.closure import ClosureOptions, closure_cutouts
 from fabrication.embody import embody, mesh_defects, rim_for
 from fabrication.fold_check import ACTIONS, fold_check
@@ -227,6 +227,8 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
     if wants_thumb and points_ply is not None:
         points = _read_points(points_ply)
     hole, thumb_info = thumb_hole(pattern, points, crop, opts.thumb_hole)
+    if hole is not None:
+        thumb_info["soft_rim_mm"] = 0.5 * w if opts.thumb_hole.soft_rim else 0.0
     panel_cuts = rim_for(hole, 0.5 * w if opts.thumb_hole.soft_rim else 0.0) if hole is not None else None
     closure, closure_info = closure_cutouts(pattern, w, opts.closure, avoid=panel_cuts)
     cuts = [c for c in (hole, closure) if c is not None]
@@ -256,32 +258,24 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
     }
     if opts.patient_label:
         metadata["patient_label"] = opts.patient_label
-    path_3mf = out_dir / names["3mf"]
-    written = write_3mf(path_3mf, bodies, placement, metadata)
-    t_3mf = time.perf_counter() - t0
-    readback = check_3mf(path_3mf, bodies, placement, opts.printer.tray_mm)
-    log.info("3MF %s written and read back (strict, %d warnings) in %.2f s", path_3mf, readback["warnings"],
-             time.perf_counter() - t0)
-
     placed = [(b.vertices_mm @ placement[:, :3].T + placement[:, 3], b.triangles) for b in (emb.panels, emb.creases)]
     for (v, tri), b in zip(placed, bodies):
         defects = mesh_defects(v, tri)
         if defects["nonmanifold_edges"] or defects["degenerate_triangles"]:
             raise RuntimeError(f"fabrication: {b.name} is not manifold once placed on the tray and rounded to "
                                f"float32 ({defects})")
+    path_3mf = out_dir / names["3mf"]
+    with atomic_path(path_3mf) as tmp:       # a 3MF failing its read-back never reaches path_3mf
+        written = write_3mf(tmp, bodies, placement, metadata)
+        readback = check_3mf(tmp, bodies, placement, opts.printer.tray_mm)
+    t_3mf = time.perf_counter() - t0
+    log.info("3MF %s written and read back (strict, %d warnings) in %.2f s", path_3mf, readback["warnings"], t_3mf)
     _write_stl(out_dir / names["stl_rigid"], *placed[0])
     _write_stl(out_dir / names["stl_compliant"], *placed[1])
     files = {"3mf": {"name": names["3mf"], "sha256": _sha256(path_3mf), **written},
              "stl": {names["stl_rigid"]: _sha256(out_dir / names["stl_rigid"]),
                      names["stl_compliant"]: _sha256(out_dir / names["stl_compliant"])}}
     if opts.render:
-        from fabrication.render import render_tray
-
-        render_tray(out_dir / names["render"],
-                    [(placed[0][0], placed[0][1], (*rigid.display_color, 255), f"light: panels ({rigid.name})"),
-                     (placed[1][0], placed[1][1], (*compliant.display_color, 255), f"dark: creases ({compliant.name})")],
-                    opts.printer.tray_mm, title=f"{opts.printer.name} tray, {place_info['extent_mm'][0]:.0f} x "
-                                                f"{place_info['extent_mm'][1]:.0f} x {t:g} mm")
         files["render"] = names["render"]
     materials = [
         {"role": "rigid panels", "name": bodies[0].name, "material": rigid.name, "volume_mm3": emb.panels.volume_mm3,
@@ -301,6 +295,14 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
         fabrication_options=opts.as_dict(), runtime_s=time.perf_counter() - t0, patient_label=opts.patient_label)
     ticket["runtime_to_3mf_s"] = round(t_3mf, 3)
     write_ticket(out_dir, ticket)
+    if opts.render:   # last: the print handoff above is complete even if rendering fails
+        from fabrication.render import render_tray
+
+        render_tray(out_dir / names["render"],
+                    [(placed[0][0], placed[0][1], (*rigid.display_color, 255), f"light: panels ({rigid.name})"),
+                     (placed[1][0], placed[1][1], (*compliant.display_color, 255), f"dark: creases ({compliant.name})")],
+                    opts.printer.tray_mm, title=f"{opts.printer.name} tray, {place_info['extent_mm'][0]:.0f} x "
+                                                f"{place_info['extent_mm'][1]:.0f} x {t:g} mm")
     log.info("fabrication: %.1f cm^3 %s + %.1f cm^3 %s, about %.0f g (estimate); %s in %.2f s",
              materials[0]["volume_mm3"] / 1e3, rigid.name, materials[1]["volume_mm3"] / 1e3, compliant.name,
              ticket["total_mass_g_estimate"], out_dir, time.perf_counter() - t0)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fabrication import FLOAT32_REL, PLACEMENT_Z_MM
+from fabrication.tolerances import FLOAT32_REL, PLACEMENT_Z_MM
 
 METADATA_NAMESPACE = "urn:orthosis:3mf:metadata:1"        # custom 3MF metadata need a namespace
 UUID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "urn:orthosis:3mf")
@@ -267,8 +267,7 @@ def place_on_tray(xy_mm: np.ndarray, z_range_mm: tuple[float, float], tray_mm: t
     e = tried[0]
     raise InputError(f"fabrication: the part's extent {e[0]:.1f} x {e[1]:.1f} x {e[2]:.1f} mm does not fit the "
                      f"{printer} tray {tray_mm[0]:g} x {tray_mm[1]:g} x {tray_mm[2]:g} mm (margin {margin_mm:g} mm), "
-                     f"not even rotated (best {min(tried, key=lambda x: max(x[0] / usable[0], x[1] / usable[1]))[:2].round(1).tolist()} mm); "
-                     "expected a smaller pattern or a larger tray (fabrication.printer.tray_mm)")
+                     "not even rotated; expected a smaller pattern or a larger tray (fabrication.printer.tray_mm)")
 
 
 def _rot2(theta: float) -> np.ndarray:

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from manifold3d import CrossSection, FillRule, OpType
 
-from fabrication import CIRCLE_SEGMENTS, MIN_EDGE_MM, SLIVER_MM, boolean, check_keys, number
+from fabrication.options import boolean, check_keys, number
+from fabrication.tolerances import CIRCLE_SEGMENTS, MIN_EDGE_MM, SEMI_AXIS_MAX_MM, SLAB_PARALLEL_EPS, SLIVER_MM
 from fabrication.embody import closing
 from fabrication.fold_io import CreasePattern
 from pipeline.errors import InputError
@@ -47,10 +48,10 @@ INLIER_BAND_MM = 2.0                # inliers of a cylinder: |radial residual| <
                                     # bigger cylinder does not win the consensus by a wider band)
 CONSENSUS_ROUNDS = 8                # refits on the inlier band
 FIT_MAX_POINTS = 4000               # the cylinder is fitted to at most this many points
-SEMI_AXIS_MAX_MM = 1e5              # caps the ellipse of an axis (almost) parallel to a face
-SLAB_PARALLEL_EPS = 1e-9            # |grad s| below this: the face is perpendicular to the axis
 THUMB_RADIUS_MM = (4.0, 25.0)       # a fitted radius outside this is not a thumb (child to large adult)
 MAX_FIT_RMS_SHARE = 0.35            # radial rms above this share of the radius: not a cylinder
+MIN_POINTS_BESIDE = 10              # fewer thumb points between the end rings: the thumb misses the orthosis
+                                    # (a few suffice: a thumb grazing the top rim still gets its notch)
 
 
 @dataclass(frozen=True)
@@ -385,7 +386,7 @@ def thumb_hole(pattern: CreasePattern, points_mm: np.ndarray | None, crop: dict 
         return None, info
     beside = int((~beyond_caps(thumb, pattern)).sum())
     info["thumb_points_beside_orthosis"] = beside
-    if beside < options.min_points:
+    if beside < MIN_POINTS_BESIDE:
         info["reason"] = (f"the thumb does not reach the orthosis: of the {len(thumb)} thumb points outside it only "
                           f"{beside} lie between its lowest and highest ring")
         logger.warning("thumb hole: %s; no hole cut", info["reason"])

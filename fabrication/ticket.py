@@ -15,7 +15,9 @@ SUPPORT_RATIONALE = (
     "No support material is needed: the part is a flat sheet of constant thickness lying on the tray. "
     "Both bodies are vertical extrusions of 2D regions, so every surface is either the bottom face "
     "(resting on the tray at z = 0), a vertical wall (panel/crease interfaces, outline, holes) or the "
-    "upward-facing top face; there is no overhang and no enclosed cavity.")
+    "upward-facing top face; there is no overhang and no enclosed cavity. "
+    "(A PolyJet printer may still lay its usual thin release layer under the part; the glossy "
+    "finish keeps support material off the top face.)")
 
 
 def material_rows(bodies: list[dict]) -> list[dict]:
@@ -101,8 +103,15 @@ def ticket_markdown(t: dict) -> str:
               f"(strain limit {fc['mountain_limit_deg']:.1f}°)",
               f"- largest outer-fibre strain {100 * fc['max_tensile_strain']:.0f} % vs. elongation at break "
               f"{100 * fc['elongation_at_break_estimate']:.0f} % (estimate); crease width needed "
-              f"{fc['crease_width_needed_mm']:.2f} mm", "",
-              "## Thumb hole", ""]
+              f"{fc['crease_width_needed_mm']:.2f} mm"]
+    failing = [r for r in fc["creases_detail"] if not r["ok"]]
+    if failing:
+        lines += [f"- **{'error' if fc['action'] == 'error' else 'warning'}: these creases cannot fold as far as "
+                  "the design needs** (panels collide, or the crease material would tear):", "",
+                  "| edge | vertices | needs | allowed | limit | crease width needed |", "|---:|---|---:|---:|---|---:|"]
+        lines += [f"| {r['edge']} | {r['vertices']} | {r['required_deg']:.1f}° | {r['allowed_deg']:.1f}° | "
+                  f"{r['towards']} | {r['crease_width_needed_mm']:.2f} mm |" for r in failing[:20]]
+    lines += ["", "## Thumb hole", ""]
     if th.get("cut"):
         lines.append(f"- cut automatically: thumb radius {th['thumb_radius_mm']:.1f} mm + clearance "
                      f"{th['clearance_mm']:g} mm, {th['area_mm2']:.0f} mm² over {len(th['faces'])} faces "

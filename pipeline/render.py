@@ -78,23 +78,31 @@ def subsample(points: np.ndarray, colors: np.ndarray | None = None, max_points: 
 
 
 def set_camera(p, bounds: Sequence[float], view: tuple[float, float], zoom: float = 1.0,
-               parallel: bool = False) -> None:
+               parallel: bool = False, aspect: float = 1.0) -> None:
     """Look at the centre of ``bounds`` (xmin, xmax, ymin, ymax, zmin, zmax) from ``view`` (azimuth,
-    elevation, degrees), far enough that the bounding sphere fills the view, z up."""
+    elevation, degrees), z up, from just far enough that the box fills a viewport of ``aspect``
+    (width / height)."""
     b = np.asarray(bounds, dtype=np.float64)
     lo, hi = b[0::2], b[1::2]
     centre = 0.5 * (lo + hi)
-    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6)
     az, el = np.radians(view[0]), np.radians(view[1])
     direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    up = (0.0, 0.0, 1.0) if abs(view[1]) < 80.0 else (0.0, 1.0, 0.0)
-    angle = 30.0                                      # VTK's default view angle
-    distance = radius / np.sin(np.radians(angle / 2)) / zoom
-    p.camera_position = [tuple(centre + distance * direction), tuple(centre), up]
+    up = np.array([0.0, 0.0, 1.0]) if abs(view[1]) < 80.0 else np.array([0.0, 1.0, 0.0])
+    right = np.cross(up, direction)
+    right /= np.linalg.norm(right)
+    up_v = np.cross(direction, right)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]) - centre
+    half_w = max(float(np.abs(corners @ right).max()), 1e-6)
+    half_h = max(float(np.abs(corners @ up_v).max()), 1e-6)
+    depth = float(np.abs(corners @ direction).max())
+    half = max(half_h, half_w / max(aspect, 1e-6)) / zoom    # half the visible height
+    angle = 30.0                                             # VTK's default view angle
+    distance = depth + half / np.tan(np.radians(angle / 2))
+    p.camera_position = [tuple(centre + distance * direction), tuple(centre), tuple(up)]
     p.camera.view_angle = angle
     if parallel:
         p.enable_parallel_projection()
-        p.camera.parallel_scale = radius / zoom
+        p.camera.parallel_scale = half
     p.reset_camera_clipping_range()
 
 
@@ -114,7 +122,9 @@ def _add_points(p, points: np.ndarray, colors: np.ndarray | None, point_size: fl
                 color=None) -> None:
     cloud = _cloud(points)
     kw = dict(point_size=point_size, render_points_as_spheres=True, opacity=opacity, show_scalar_bar=False,
-              lighting=False)
+              lighting=True, ambient=0.35, diffuse=0.75)
+    if colors is not None and np.asarray(colors).reshape(-1, 3).astype(float).std(axis=0).max() < 2.0:
+        colors = None                     # one colour for all (e.g. a scan without colours): show height instead
     if colors is not None and color is None:
         c = np.asarray(colors)
         if c.dtype != np.uint8:
@@ -179,7 +189,7 @@ def render_cloud_png(points_mm: np.ndarray, colors: np.ndarray | None, out_png: 
         p.subplot(0, k)
         _add_points(p, pts, cols, point_size)
         _add_polylines(p, polylines)
-        set_camera(p, bounds, view, zoom=1.05)
+        set_camera(p, bounds, view, zoom=0.92, aspect=window_px[0] / len(views) / window_px[1])
         _label(p, title if k == 0 else "", "upper_left", 11)
         _label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
     return _save(p, out_png)
@@ -206,7 +216,7 @@ def render_mesh_on_cloud_png(vertices: np.ndarray, faces: np.ndarray, points: np
             _add_points(p, pts, cols, point_size, color=None if cols is not None else POINT_COLOR)
         p.add_mesh(mesh, color=mesh_color, opacity=mesh_opacity, smooth_shading=False)
         p.add_mesh(edges, color=(0.45, 0.2, 0.0), line_width=2.0, lighting=False)
-        set_camera(p, bounds, view, zoom=1.05)
+        set_camera(p, bounds, view, zoom=0.92, aspect=window_px[0] / len(views) / window_px[1])
         _label(p, title if k == 0 else "", "upper_left", 11)
         _label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
     return _save(p, out_png)
@@ -219,11 +229,13 @@ def _rgb(colour) -> tuple[float, float, float]:
 
 def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, object, str]],
                               tray_mm: Sequence[float], out_png: str | os.PathLike, title: str = "",
-                              window_px: Sequence[int] = WINDOW_PX) -> Path:
+                              window_px: Sequence[int] = WINDOW_PX,
+                              views: Sequence[str] = ("top", "oblique")) -> Path:
     """Printable bodies lying on the printer tray: top view of the whole tray and an oblique close-up.
 
     bodies: [(vertices (N, 3) tray-frame mm, triangles (M, 3), colour rgb(a) 0-255 or 0-1, name)];
-    tray_mm: (x, y[, z]) build plate size, the tray spans [0, x] x [0, y] at z = 0.
+    tray_mm: (x, y[, z]) build plate size, the tray spans [0, x] x [0, y] at z = 0;
+    views: any of "top" (whole tray, parallel projection) and "oblique" (the part, true thickness).
     """
     import pyvista as pv
 
@@ -232,21 +244,22 @@ def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, obj
     tray = pv.Box(bounds=(0.0, float(tray_mm[0]), 0.0, float(tray_mm[1]), -2.0, 0.0))
     meshes = [(_mesh(v, f), _rgb(c), name) for v, f, c, name in bodies]
     part = _bounds(*[m.points for m, _, _ in meshes])
-    p = plotter(window_px, shape=(1, 2))
-    for k in (0, 1):
+    aspect = window_px[0] / len(views) / window_px[1]
+    p = plotter(window_px, shape=(1, len(views)))
+    for k, view in enumerate(views):
         p.subplot(0, k)
-        p.add_mesh(tray, color=(0.72, 0.76, 0.80), opacity=1.0 if k == 0 else 0.5)
+        p.add_mesh(tray, color=(0.72, 0.76, 0.80), opacity=1.0 if view == "top" else 0.5)
         for mesh, colour, name in meshes:
             p.add_mesh(mesh, color=colour, smooth_shading=False, specular=0.1)
-        if k == 0:
-            set_camera(p, tray.bounds, TOP, zoom=1.0, parallel=True)
-            aspect = 0.5 * window_px[0] / window_px[1]          # width / height of one of the two views
-            p.camera.parallel_scale = 0.55 * max(float(tray_mm[1]), float(tray_mm[0]) / aspect)
+        if view == "top":
+            set_camera(p, tray.bounds, TOP, zoom=0.95, parallel=True, aspect=aspect)
             _label(p, title or "flat on the tray (top view)", "upper_left", 11)
             _label(p, ",  ".join(name for _, _, name in meshes), "lower_left", 9)
+        elif view == "oblique":
+            set_camera(p, part, OBLIQUE, zoom=0.95, aspect=aspect)
+            _label(p, title if k == 0 else "oblique view, true thickness", "upper_left", 10)
         else:
-            set_camera(p, part, OBLIQUE, zoom=1.1)
-            _label(p, "oblique view, true thickness", "upper_left", 10)
+            raise ValueError(f"render_bodies_on_tray_png: unknown view {view!r}; expected 'top' or 'oblique'")
     return _save(p, out_png)
 
 

@@ -125,7 +125,7 @@ def reconstruction_rows(rep: dict) -> tuple[list[tuple], list[bool | None]]:
         fail.append(bad)
 
     src = rep.get("source", {})
-    add("source", src.get("kind"), src.get("path", "") if src.get("kind") == "scan" else "")
+    add("source", src.get("kind"), "photos" if src.get("kind") == "photos" else f"scan: {src.get('source', src.get('path', ''))}")
     if src.get("kind") == "photos":
         add("photos usable / total", f"{src.get('photos_usable')} / {src.get('photos_total')}",
             ("skipped: " + ", ".join(src["skipped"])) if src.get("skipped") else "")
@@ -155,7 +155,7 @@ def reconstruction_rows(rep: dict) -> tuple[list[tuple], list[bool | None]]:
                                                   if not isinstance(v, (list, dict)))[:400])
     else:
         for k, v in src.items():
-            if k not in ("kind", "path"):
+            if k not in ("kind", "path", "source"):
                 add(f"scan {k}", v)
     add("points in points.ply", rep.get("points"))
     for k, v in (rep.get("timings_s") or {}).items():

@@ -6,7 +6,7 @@ import logging
 
 import numpy as np
 import pytest
-from manifold3d import CrossSection, JoinType, Manifold, OpType
+from manifold3d import CrossSection, JoinType, OpType
 
 from fabrication.closure import ClosureOptions, closure_cutouts
 from fabrication.embody import embody, inset_triangles, rim_for, triangles_to_cross_section

@@ -210,3 +210,24 @@ def test_cli_in_process(inputs, tmp_path, capsys):
     assert ticket["placement"]["extent_mm"][2] == pytest.approx(2.5)
     assert main(args[:-4] + ["--options", json.dumps({"colour": 1})]) == 2
     assert "unknown key" in capsys.readouterr().err
+
+
+def test_read_back_catches_wrong_material_open_mesh_and_off_tray(tmp_path):
+    from fabrication.threemf import PrintBody, ThreeMFError, check_3mf, write_3mf
+
+    v = np.array([[0, 0, 0], [10, 0, 0], [0, 10, 0], [0, 0, 3]], dtype=np.float64)
+    t = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+    body = PrintBody("tet", "VeroWhitePlus", (240, 240, 235, 255), v, t)
+    place = np.column_stack([np.eye(3), [100.0, 100.0, 0.0]])
+    path = tmp_path / "t.3mf"
+    write_3mf(path, [body], place, {"Application": "test"})
+    assert check_3mf(path, [body], place, TRAY)["warnings"] == 0
+    other = PrintBody("tet", "Agilus30Black", (45, 45, 45, 255), v, t)
+    with pytest.raises(ThreeMFError, match="material"):
+        check_3mf(path, [other], place, TRAY)
+    with pytest.raises(ThreeMFError, match="outside the tray"):
+        check_3mf(path, [body], place, (50.0, 50.0, 200.0))
+    open_body = PrintBody("tet", "VeroWhitePlus", (240, 240, 235, 255), v, t[:3])
+    write_3mf(path, [open_body], place, {"Application": "test"})
+    with pytest.raises(ThreeMFError, match="not manifold"):
+        check_3mf(path, [open_body], place, TRAY)
