@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -79,7 +80,7 @@ def instances(E: EllipseSet, per_cell: int, seed: int = 0):
 
 
 def baseline(rings: EllipseSet, opts: DesignOptions, phi0: np.ndarray):
-    """The paper's formulation with trust-constr and numerical gradients -> (phi, seconds, evaluations)."""
+    """The paper's formulation with trust-constr and numerical gradients -> (phi, wall s, CPU s, evaluations)."""
     from scipy.optimize import BFGS, LinearConstraint, NonlinearConstraint, minimize
 
     zeta, n = phi0.shape
@@ -116,14 +117,14 @@ def baseline(rings: EllipseSet, opts: DesignOptions, phi0: np.ndarray):
         if count[0] >= budget:
             raise StopIteration
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = minimize(objective, phi0.ravel(), method="trust-constr", jac="2-point", hess=BFGS(),
                        constraints=[NonlinearConstraint(constraints, 0.0, 0.0, jac="2-point", hess=BFGS()),
                                     LinearConstraint(A, lb, ub)],
                        callback=stop, options={"maxiter": 10 ** 6})
-    return res.x.reshape(zeta, n), time.perf_counter() - t0, count[0]
+    return res.x.reshape(zeta, n), time.perf_counter() - t0, time.process_time() - c0, count[0]
 
 
 def weighted_violation(m: dict, w) -> float:
@@ -165,19 +166,20 @@ def main(argv=None) -> int:
     for zeta, n, w, idx in insts:
         rings = E.take(np.array(idx))
         opts = DesignOptions(polygon_degree=n, weights=w, tol_length_mm=20.0, tol_developability_deg=1.0)
-        times = []
+        times, cpus = [], []
         for _ in range(args.repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = optimize_design(rings, opts)
             times.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
         row = {"zeta": zeta, "n": n, "w": list(w), "heights_mm": [float(x) for x in rings.heights_mm],
-               "ours_s": statistics.median(times), "ours": res.metrics}
+               "ours_s": statistics.median(times), "ours_cpu_s": statistics.median(cpus), "ours": res.metrics}
         if not args.ours_only:
             key = f"{zeta}-{n}-{w[0]:g},{w[1]:g}-{','.join(map(str, idx))}"
             if key not in cache:
-                phi, secs, nev = baseline(rings, opts, initial_guess(rings, n))
+                phi, secs, cpu, nev = baseline(rings, opts, initial_guess(rings, n))
                 m = evaluate_metrics(phi, rings, opts)
-                cache[key] = {"base_s": secs, "base_evaluations": nev, "base": m}
+                cache[key] = {"base_s": secs, "base_cpu_s": cpu, "base_evaluations": nev, "base": m}
             row.update(cache[key])
             row["ok"] = at_least_as_good(res.metrics, row["base"], w)
         rows.append(row)
@@ -193,8 +195,13 @@ def main(argv=None) -> int:
         if args.cache and not args.ours_only:
             Path(args.cache).write_text(json.dumps(cache, indent=1))
     ours_med = statistics.median(r["ours_s"] for r in rows)
-    print(f"\nours: median {ours_med * 1e3:.1f} ms, mean {statistics.mean(r['ours_s'] for r in rows) * 1e3:.1f} ms, "
-          f"max {max(r['ours_s'] for r in rows) * 1e3:.1f} ms per optimisation")
+    ours_cpu = statistics.median(r["ours_cpu_s"] for r in rows)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\nmachine: {os.cpu_count()} cores, load average {load:.1f} (CPU time is the process's own, "
+          "unaffected by other jobs sharing the cores; wall time is not)")
+    print(f"ours: median {ours_med * 1e3:.1f} ms wall, {ours_cpu * 1e3:.1f} ms CPU; mean "
+          f"{statistics.mean(r['ours_s'] for r in rows) * 1e3:.1f} ms wall, max {max(r['ours_s'] for r in rows) * 1e3:.1f} ms "
+          "per optimisation")
     for key, label in (("mean_length_violation_mm", "mean length violation mm"),
                        ("mean_developability_violation_deg", "mean developability violation deg")):
         print(f"ours {label}: median {statistics.median(r['ours'][key] for r in rows):.4f}, "
@@ -204,11 +211,14 @@ def main(argv=None) -> int:
     print(f"ours within the paper's filter (0.5 mm, 1 deg): {passed}/{len(rows)}")
     if not args.ours_only:
         base_med = statistics.median(r["base_s"] for r in rows)
+        base_cpu = [r["base_cpu_s"] for r in rows if "base_cpu_s" in r]
         ok = sum(r["ok"] for r in rows)
         bpassed = sum(r["base"]["mean_length_violation_mm"] <= 0.5 and r["base"]["mean_developability_violation_deg"] <= 1.0
                       for r in rows)
-        print(f"baseline (trust-constr, numerical gradients, 300 ζ evaluations): median {base_med:.2f} s")
-        print(f"speed-up (median / median): {base_med / ours_med:.0f}x")
+        print(f"baseline (trust-constr, numerical gradients, 300 ζ evaluations): median {base_med:.2f} s wall"
+              + (f", {statistics.median(base_cpu):.2f} s CPU" if len(base_cpu) == len(rows) else ""))
+        print(f"speed-up (median / median): {base_med / ours_med:.0f}x wall"
+              + (f", {statistics.median(base_cpu) / ours_cpu:.0f}x CPU" if len(base_cpu) == len(rows) else ""))
         for key, label in (("mean_length_violation_mm", "mean length violation mm"),
                            ("mean_developability_violation_deg", "mean developability violation deg")):
             print(f"baseline {label}: median {statistics.median(r['base'][key] for r in rows):.4f}, "

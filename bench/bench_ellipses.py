@@ -16,8 +16,8 @@ region with BFGS Hessian and finite-difference gradients, as MATLAB's fmincon
 defaults), the box bounds of Eq. 3, step tolerance ``xtol = 1e-3``; started
 from the centroid with a circle of the mean radius (the paper gives no start).
 It takes seconds per slice, so it runs on ``--baseline-slices`` evenly spread
-slices and its time for the set is extrapolated from their mean (said so in
-the output).  Residuals are RMS exact orthogonal distances of the same points,
+slices and its time for the set is extrapolated from their time per point (its
+cost is proportional to the points; said so in the output).  Residuals are RMS exact orthogonal distances of the same points,
 for both fits.
 """
 
@@ -203,12 +203,14 @@ def main(argv: list[str] | None = None) -> int:
             t_ours = time.process_time() - c0
             rms_paper = float(np.sqrt(np.mean(ef.signed_distances(slices[i], p_paper) ** 2)))
             rows.append((heights[i], len(slices[i]), cpu[-1], t_ours, rms_paper, f.rms_mm, info, p_paper, f.params))
-        per = float(np.mean(cpu))
-        total = per * n
+        # its cost grows with the points (N x phi_steps distances per evaluation): extrapolate per point
+        per_point = sum(cpu) / sum(len(slices[i]) for i in idx)
+        total = per_point * sum(sizes)
         print(f"paper  : {len(idx)} of {n} slices (H = {', '.join(f'{heights[i]:g}' for i in idx)}) in "
-              f"{sum(cpu):.2f} s CPU: {per:.2f} s per ellipse -> {total:.1f} s for the {n} "
-              f"(EXTRAPOLATED from those {len(idx)}); paper's MATLAB: {PAPER_SECONDS_PER_ELLIPSE} s per ellipse, "
-              f"{PAPER_SECONDS_FOR_SET} s for 45")
+              f"{sum(cpu):.2f} s CPU, {1e3 * per_point:.2f} ms per point -> {total:.1f} s for the {n} slices' "
+              f"{sum(sizes)} points ({total / n:.2f} s per ellipse; "
+              + (f"EXTRAPOLATED from those {len(idx)}); " if len(idx) < n else "measured on every slice); ")
+              + f"paper's MATLAB: {PAPER_SECONDS_PER_ELLIPSE} s per ellipse, {PAPER_SECONDS_FOR_SET} s for 45")
         print(f"ratio  : {total / best_cpu:.0f}x faster (paper re-implementation / ours, same slices); "
               f"{PAPER_SECONDS_FOR_SET / best_cpu * 45 / n:.0f}x against the paper's reported time for 45")
         print("  H [mm]  points  paper s  ours ms  RMS paper  RMS ours  |da| mm  |db| mm  paper nfev  "

@@ -4,7 +4,7 @@ Modules
 -------
 ellipse_set   ellipses.json -> :class:`~design.ellipse_set.EllipseSet`
 yoshimura     polygon vertices (Eq. 6-8), sides (Eq. 9), connectivity, sector angles, areas
-optimize      Eq. 10 solved by a damped Gauss-Newton with analytic Jacobian
+optimize      Eq. 10 by Levenberg-Marquardt on an exact-hinge model, analytic derivatives
 unfold        flat development, overlap column, crease assignment, fold angles
 export_svg    1:1 printable crease pattern
 export_fold   FOLD 1.2 with creasePattern and foldedForm frames

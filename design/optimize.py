@@ -35,14 +35,12 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 
-from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR, PENALTY,
-                               SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD)
+from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, LENGTH_REACH, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR,
+                               MAX_INNER, PENALTY, SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD)
 from design import yoshimura as yo
 from pipeline.errors import InputError
 
 RAD2DEG = 180.0 / math.pi
-LENGTH_REACH = 1.5      # sides shorter than this times tol_L are linearised (the others cannot reach it in a step)
-MAX_INNER = 6
 
 
 @dataclass(frozen=True)
@@ -76,9 +74,11 @@ class DesignOptions:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 3:
             raise InputError(f"{prefix}.polygon_degree: {n!r} is not accepted; expected an integer >= 3")
         w = self.weights
-        if not isinstance(w, tuple) or len(w) != 2:
-            raise InputError(f"{prefix}.weights: {list(w) if isinstance(w, tuple) else w!r} has "
-                             f"{len(w) if isinstance(w, tuple) else 'no'} values; expected two weights [w_length, w_developability]")
+        if not isinstance(w, tuple):
+            raise InputError(f"{prefix}.weights: {w!r} is not accepted; expected two weights [w_length, w_developability]")
+        if len(w) != 2:
+            raise InputError(f"{prefix}.weights: {list(w)!r} has {len(w)} values; "
+                             "expected two weights [w_length, w_developability]")
         if not all(isinstance(x, (int, float, np.number)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0 for x in w):
             raise InputError(f"{prefix}.weights: {list(w)!r} is not accepted; expected two finite numbers >= 0")
         for key in ("tol_length_mm", "tol_developability_deg"):
@@ -410,8 +410,10 @@ class _Model:
                 return None, None, None
             if first is None:
                 first = s
-        dd = d0 + B @ s
-        return s, first, (dd > tol).astype(np.int8) - (dd < -tol)
+        else:
+            dd = d0 + B @ s
+            state = (dd > tol).astype(np.int8) - (dd < -tol)
+        return s, first, state
 
 
 def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):
@@ -471,6 +473,53 @@ def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):
                 converged = True
                 break
     return x, cost, n_eval, converged
+
+
+# -- BLAS threads ----------------------------------------------------------------
+@lru_cache(maxsize=1)
+def _openblas_thread_controls() -> tuple:
+    """(get, set) ctypes functions of every OpenBLAS loaded in this process (NumPy's, SciPy's); Linux only."""
+    import ctypes
+
+    out = []
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({line.split()[-1] for line in fh if "openblas" in line.rsplit("/", 1)[-1].lower()})
+    except OSError:
+        return ()
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for suffix in ("64_", "_64_", ""):
+            get = getattr(lib, f"scipy_openblas_get_num_threads{suffix}", None) or getattr(lib, f"openblas_get_num_threads{suffix}", None)
+            put = getattr(lib, f"scipy_openblas_set_num_threads{suffix}", None) or getattr(lib, f"openblas_set_num_threads{suffix}", None)
+            if get is not None and put is not None:
+                out.append((get, put))
+                break
+    return tuple(out)
+
+
+class single_blas_thread:
+    """Context: OpenBLAS on one thread, restored afterwards.
+
+    The solver's matrices are at most 56 x 56; OpenBLAS threads each product
+    and factorisation of that size, and on a shared machine the threads wait
+    for each other: three times the CPU time, measured.  (OPENBLAS_NUM_THREADS
+    acts only before NumPy loads.)
+    """
+
+    def __enter__(self):
+        self.saved = [(get(), put) for get, put in _openblas_thread_controls()]
+        for _, put in self.saved:
+            put(1)
+        return self
+
+    def __exit__(self, *exc):
+        for n, put in self.saved:
+            put(n)
+        return False
 
 
 # -- initial guess ---------------------------------------------------------------
@@ -561,14 +610,15 @@ def optimize_design(rings, opts: DesignOptions, phi0_rad: np.ndarray | None = No
                              "expected increasing angles with gaps below pi")
     prob = _Problem(rings, opts)
     budget = opts.max_evaluations_per_cut * zeta
-    x, cost, n_eval, converged = _solve(prob, phi0.ravel(), budget)
-    # more starts: ring 0 turned by fractions of a step (the problem has many
-    # local minima; the lowest cost wins, so more starts are never worse)
-    for k in range(1, opts.starts if phi0_rad is None else 1):
-        xk, ck, ek, convk = _solve(prob, initial_guess(rings, n, 2.0 * np.pi / n * k / opts.starts).ravel(), budget)
-        n_eval += ek
-        if ck < cost:
-            x, cost, converged = xk, ck, convk
+    with single_blas_thread():
+        x, cost, n_eval, converged = _solve(prob, phi0.ravel(), budget)
+        # more starts: ring 0 turned by fractions of a step (the problem has many
+        # local minima; the lowest cost wins, so more starts are never worse)
+        for k in range(1, opts.starts if phi0_rad is None else 1):
+            xk, ck, ek, convk = _solve(prob, initial_guess(rings, n, 2.0 * np.pi / n * k / opts.starts).ravel(), budget)
+            n_eval += ek
+            if ck < cost:
+                x, cost, converged = xk, ck, convk
     phi = x.reshape(zeta, n)
     # canonical form: phi_{c,0} in [0, 2 pi) (the same polygon, only the labels' 2 pi)
     phi = phi - 2.0 * np.pi * np.floor(phi[:, :1] / (2.0 * np.pi))

@@ -200,8 +200,14 @@ def run_design(ellipses_json: str | os.PathLike, out_dir: str | os.PathLike, opt
              m["mean_developability_violation_deg"], m["max_developability_violation_deg"])
     pattern = develop(res.vertices_mm)
     within = all(m[k] <= v for k, v in PAPER_FILTER.items())
-    log.info("flat development: worst edge strain %.3f %% (target %.1f %% within the paper's filter: %s)",
-             100 * pattern.max_edge_strain, 100 * FLAT_MAX_STRAIN_TARGET, "met" if pattern.max_edge_strain <= FLAT_MAX_STRAIN_TARGET else "NOT met")
+    met = pattern.max_edge_strain <= FLAT_MAX_STRAIN_TARGET
+    log.info("flat development: worst edge strain %.3f %% (target <= %.1f %% for designs within the paper's filter; "
+             "this design is %swithin it, target %s)", 100 * pattern.max_edge_strain, 100 * FLAT_MAX_STRAIN_TARGET,
+             "" if within else "not ", "met" if met else "not met")
+    if within and not met:
+        log.warning("the folded form's angle defects (up to %.2f deg) cannot be flattened within %.1f %%: "
+                    "other cuts or another polygon degree (see the sweep) give a more developable design",
+                    m["max_abs_developability_error_deg"], 100 * FLAT_MAX_STRAIN_TARGET)
     if pattern.n_fold_sign_mismatch:
         log.warning("%d crease(s) fold against their Yoshimura assignment in the optimised form (concave spots)",
                     pattern.n_fold_sign_mismatch)

@@ -279,7 +279,10 @@ def develop(vertices_mm: np.ndarray) -> FlatPattern:
     ei, ej = topo.edges[:, 0], topo.edges[:, 1]
     target = np.linalg.norm(folded[ei] - folded[ej], axis=1)
     lengths = {(int(a), int(b)): float(t) for (a, b), t in zip(topo.edges, target)}
-    flat = _refine(_bfs_layout(topo.faces, lengths, len(folded)), topo.edges, target)
+    from design.optimize import single_blas_thread
+
+    with single_blas_thread():   # small matrices: threads only wait for each other
+        flat = _refine(_bfs_layout(topo.faces, lengths, len(folded)), topo.edges, target)
     flat = _orient(flat, topo)
     l_flat = np.linalg.norm(flat[ei] - flat[ej], axis=1)
     strain = np.abs(l_flat - target) / target

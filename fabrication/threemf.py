@@ -14,8 +14,10 @@ p' = p M[:3] + M[3]; here placements are kept as 3 x 4 column-vector matrices [R
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import locale
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +44,17 @@ class PrintBody:
     color_rgba: tuple[int, int, int, int]
     vertices_mm: np.ndarray
     triangles: np.ndarray
+
+
+@contextlib.contextmanager
+def _keep_locale():
+    """lib3mf's writer sets the process locale to "C" and leaves it so, which turns Python's
+    default text encoding into ASCII for the rest of the process: restore it afterwards."""
+    saved = locale.setlocale(locale.LC_ALL)
+    try:
+        yield
+    finally:
+        locale.setlocale(locale.LC_ALL, saved)
 
 
 def _wrapper():
@@ -122,7 +135,7 @@ def write_3mf(path: str | Path, bodies: list[PrintBody], placement: np.ndarray,
             meta.AddMetaData("", key, metadata[key], "string", True)
     for key in sorted(k for k in metadata if k not in ("Application", "Description", "Designer")):
         meta.AddMetaData(METADATA_NAMESPACE, key, metadata[key], "string", True)
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, _keep_locale():
         model.QueryWriter("3mf").WriteToFile(str(tmp))
     return {"content_sha256": digest, "uuids": uuids}
 
@@ -141,7 +154,8 @@ def check_3mf(path: str | Path, bodies: list[PrintBody], placement: np.ndarray,
     model = wrapper.CreateModel()
     reader = model.QueryReader("3mf")
     reader.SetStrictModeActive(True)
-    reader.ReadFromFile(str(path))
+    with _keep_locale():
+        reader.ReadFromFile(str(path))
     problems: list[str] = []
     warnings = [str(reader.GetWarning(i)) for i in range(reader.GetWarningCount())]
     if warnings:

@@ -138,13 +138,19 @@ def _add_points(p, points: np.ndarray, colors: np.ndarray | None, point_size: fl
         p.add_mesh(cloud, color=color, **kw)
 
 
-def _add_polylines(p, polylines: Sequence[np.ndarray] | None, color=(0.85, 0.1, 0.1), width: float = 3.0) -> None:
+def _add_polylines(p, polylines: Sequence[np.ndarray] | None, color=(0.85, 0.1, 0.1), width: float = 3.0,
+                   radius_mm: float | None = None) -> None:
+    """Curves as lines of ``width`` px, or as tubes of ``radius_mm`` (visible among big points)."""
     import pyvista as pv
 
     for line in polylines or ():
         line = np.asarray(line, dtype=np.float64).reshape(-1, 3)
         if len(line) >= 2:
-            p.add_mesh(pv.lines_from_points(line, close=False), color=color, line_width=width, lighting=False)
+            poly = pv.lines_from_points(line, close=False)
+            if radius_mm:
+                p.add_mesh(poly.tube(radius=radius_mm, n_sides=10), color=color, smooth_shading=True)
+            else:
+                p.add_mesh(poly, color=color, line_width=width, lighting=False)
 
 
 def _mesh(vertices: np.ndarray, faces: np.ndarray):
@@ -174,11 +180,13 @@ def _label(p, text: str, position: str = "upper_left", size: int = 11) -> None:
 def render_cloud_png(points_mm: np.ndarray, colors: np.ndarray | None, out_png: str | os.PathLike, title: str = "",
                      polylines: Sequence[np.ndarray] | None = None, views: Sequence[tuple[float, float]] = (FRONT, OBLIQUE),
                      view_titles: Sequence[str] = ("front (x-z)", "oblique"), window_px: Sequence[int] = WINDOW_PX,
-                     point_size: float = 2.5, max_points: int = MAX_POINTS) -> Path:
+                     point_size: float = 2.5, max_points: int = MAX_POINTS,
+                     line_radius_mm: float | None = None) -> Path:
     """A point cloud from ``views`` side by side.
 
-    points_mm: (N, 3) world mm.  colors: (N, 3) uint8 or float 0-1, or None to colour by height z.
-    polylines: optional curves drawn on top (e.g. the fitted ellipses), each (K, 3) mm.
+    points_mm: (N, 3) world mm.  colors: (N, 3) uint8 or float 0-1 (one colour for all: coloured by
+    height instead), or None to colour by height z.  polylines: optional curves drawn with it (e.g.
+    the fitted ellipses), each (K, 3) mm, as lines or, with ``line_radius_mm``, as tubes.
     """
     pts, cols = subsample(points_mm, colors, max_points)
     if len(pts) == 0:
@@ -188,7 +196,7 @@ def render_cloud_png(points_mm: np.ndarray, colors: np.ndarray | None, out_png: 
     for k, view in enumerate(views):
         p.subplot(0, k)
         _add_points(p, pts, cols, point_size)
-        _add_polylines(p, polylines)
+        _add_polylines(p, polylines, radius_mm=line_radius_mm)
         set_camera(p, bounds, view, zoom=0.92, aspect=window_px[0] / len(views) / window_px[1])
         _label(p, title if k == 0 else "", "upper_left", 11)
         _label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
@@ -230,12 +238,13 @@ def _rgb(colour) -> tuple[float, float, float]:
 def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, object, str]],
                               tray_mm: Sequence[float], out_png: str | os.PathLike, title: str = "",
                               window_px: Sequence[int] = WINDOW_PX,
-                              views: Sequence[str] = ("top", "oblique")) -> Path:
+                              views: Sequence[str] = ("top", "oblique"), oblique_tray_opacity: float = 0.5) -> Path:
     """Printable bodies lying on the printer tray: top view of the whole tray and an oblique close-up.
 
     bodies: [(vertices (N, 3) tray-frame mm, triangles (M, 3), colour rgb(a) 0-255 or 0-1, name)];
     tray_mm: (x, y[, z]) build plate size, the tray spans [0, x] x [0, y] at z = 0;
-    views: any of "top" (whole tray, parallel projection) and "oblique" (the part, true thickness).
+    views: any of "top" (whole tray, parallel projection) and "oblique" (the part, true thickness);
+    oblique_tray_opacity: 0 leaves the tray out of the oblique view.
     """
     import pyvista as pv
 
@@ -248,7 +257,9 @@ def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, obj
     p = plotter(window_px, shape=(1, len(views)))
     for k, view in enumerate(views):
         p.subplot(0, k)
-        p.add_mesh(tray, color=(0.72, 0.76, 0.80), opacity=1.0 if view == "top" else 0.5)
+        opacity = 1.0 if view == "top" else oblique_tray_opacity
+        if opacity > 0:
+            p.add_mesh(tray, color=(0.72, 0.76, 0.80), opacity=opacity)
         for mesh, colour, name in meshes:
             p.add_mesh(mesh, color=colour, smooth_shading=False, specular=0.1)
         if view == "top":
@@ -263,9 +274,11 @@ def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, obj
     return _save(p, out_png)
 
 
-def ellipse_polyline(center_mm: Sequence[float], theta_rad: float, a_mm: float, b_mm: float, n: int = 96) -> np.ndarray:
-    """A closed (n + 1, 3) polyline of the ellipse at height center_mm[2] (for ``polylines``)."""
+def ellipse_polyline(center_mm: Sequence[float], theta_rad: float, a_mm: float, b_mm: float, n: int = 96,
+                     offset_mm: float = 0.0) -> np.ndarray:
+    """A closed (n + 1, 3) polyline of the ellipse at height center_mm[2] (for ``polylines``);
+    ``offset_mm`` enlarges both semi-axes (to draw it just outside the cloud)."""
     t = np.linspace(0.0, 2.0 * np.pi, n + 1)
-    x, y = a_mm * np.cos(t), b_mm * np.sin(t)
+    x, y = (a_mm + offset_mm) * np.cos(t), (b_mm + offset_mm) * np.sin(t)
     c, s = np.cos(theta_rad), np.sin(theta_rad)
     return np.column_stack([center_mm[0] + c * x - s * y, center_mm[1] + s * x + c * y, np.full_like(t, center_mm[2])])

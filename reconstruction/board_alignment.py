@@ -64,26 +64,35 @@ class BoardAlignment:
                 "scale_mm_per_sfm_unit": self.world_from_sfm.scale, **self.details}
 
 
-def detect_corners(reconstruction, image_dir: Path, spec: BoardSpec) -> CornerObservations:
-    """Detect the board in every registered image of ``reconstruction`` (pycolmap.Reconstruction)."""
+def detect_corners(reconstruction, image_dir: Path, spec: BoardSpec, detections: dict | None = None) -> CornerObservations:
+    """Board corners in every registered image of ``reconstruction`` (pycolmap.Reconstruction).
+
+    detections: optional name -> BoardDetection found earlier (reconstruction.board_pairs) on the
+    same working images; images missing from it are detected here.
+    """
     import cv2
 
     ids_img, ids_corner, pts = [], [], []
     seeing = 0
     reg = sorted(reconstruction.reg_image_ids())
-    for image_id in progress(reg, len(reg), "board detection", log):
+    detections = detections or {}
+    for image_id in progress(reg, len(reg), "board corners in registered images", log):
         image = reconstruction.image(image_id)
-        gray = cv2.imread(str(Path(image_dir) / image.name), cv2.IMREAD_GRAYSCALE)
-        if gray is None:
-            continue
-        det = detect_charuco(gray, spec)
-        n = len(det["corner_ids"])
+        if image.name in detections:
+            corner_ids, corners_px = detections[image.name].corner_ids, detections[image.name].corners_px
+        else:
+            gray = cv2.imread(str(Path(image_dir) / image.name), cv2.IMREAD_GRAYSCALE)
+            if gray is None:
+                continue
+            det = detect_charuco(gray, spec)
+            corner_ids, corners_px = det["corner_ids"], det["corners_px"]
+        n = len(corner_ids)
         if n < tol.MIN_CHARUCO_CORNERS_PER_IMAGE:
             continue
         seeing += 1
         ids_img.append(np.full(n, image_id))
-        ids_corner.append(det["corner_ids"])
-        pts.append(det["corners_px"] + OPENCV_TO_COLMAP_PX)
+        ids_corner.append(corner_ids)
+        pts.append(corners_px + OPENCV_TO_COLMAP_PX)
     if not ids_img:
         return CornerObservations(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2)), 0)
     return CornerObservations(np.concatenate(ids_img), np.concatenate(ids_corner), np.vstack(pts), seeing)
@@ -163,7 +172,7 @@ def triangulate_corners(reconstruction, obs: CornerObservations) -> dict[str, np
             "max_reproj_px": np.asarray(out["max_reproj_px"], float)}
 
 
-def _board_text(spec: BoardSpec) -> str:
+def board_text(spec: BoardSpec) -> str:
     return (f"board {spec.dictionary} {spec.squares_x}x{spec.squares_y} squares of {spec.square_mm:g} mm, "
             f"markers {spec.marker_mm:g} mm")
 
@@ -178,10 +187,10 @@ def fit_board_similarity(corner_ids: np.ndarray, points_sfm: np.ndarray, spec: B
     """
     if len(corner_ids) < tol.MIN_ALIGNMENT_CORNERS:
         raise InputError(f"board: only {len(corner_ids)} board corners could be triangulated; expected at least "
-                         f"{tol.MIN_ALIGNMENT_CORNERS} ({_board_text(spec)}: check the dictionary and size)")
+                         f"{tol.MIN_ALIGNMENT_CORNERS} ({board_text(spec)}: check the dictionary and size)")
     world = chessboard_corners_in_world_mm(spec)
     if corner_ids.max() >= len(world):
-        raise InputError(f"board: corner id {int(corner_ids.max())} does not exist on {_board_text(spec)}")
+        raise InputError(f"board: corner id {int(corner_ids.max())} does not exist on {board_text(spec)}")
     target = world[corner_ids]
     sim, inliers = robust_umeyama(points_sfm, target)
     residuals = np.linalg.norm(sim.apply(points_sfm) - target, axis=1)
@@ -190,18 +199,18 @@ def fit_board_similarity(corner_ids: np.ndarray, points_sfm: np.ndarray, spec: B
     if rms > max_residual_mm or share < tol.MIN_ALIGNMENT_INLIER_REL:
         raise InputError(f"board: alignment residual {rms:.2f} mm RMS with {share:.0%} of {len(inliers)} corners "
                          f"consistent; expected <= {max_residual_mm:g} mm (reconstruction.max_board_residual_mm) "
-                         f"and >= {tol.MIN_ALIGNMENT_INLIER_REL:.0%}: the photos do not show {_board_text(spec)}")
+                         f"and >= {tol.MIN_ALIGNMENT_INLIER_REL:.0%}: the photos do not show {board_text(spec)}")
     return sim, inliers, residuals
 
 
 def align_to_board(reconstruction, image_dir: Path, spec: BoardSpec, max_residual_mm: float,
-                   min_board_images: int) -> BoardAlignment:
+                   min_board_images: int, detections: dict | None = None) -> BoardAlignment:
     """Detect, triangulate and fit; raises InputError for a board that is missing or does not match."""
-    obs = detect_corners(reconstruction, image_dir, spec)
+    obs = detect_corners(reconstruction, image_dir, spec, detections)
     if obs.n_images_seeing_board < min_board_images:
         raise InputError(f"board: only {obs.n_images_seeing_board} of {reconstruction.num_reg_images()} registered "
                          f"photos show the board; expected at least {min_board_images} "
-                         f"(reconstruction.min_board_images) — check {_board_text(spec)} against the printed board")
+                         f"(reconstruction.min_board_images) — check {board_text(spec)} against the printed board")
     tri = triangulate_corners(reconstruction, obs)
     sim, inliers, residuals = fit_board_similarity(tri["corner_ids"], tri["points_sfm"], spec, max_residual_mm)
     used_ids = set(tri["corner_ids"][inliers].tolist())

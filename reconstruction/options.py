@@ -76,7 +76,7 @@ class InputOptions:
 class ReconstructionOptions:
     """Config section ``reconstruction``."""
 
-    matcher: str = "auto"                 # auto | exhaustive | sequential
+    matcher: str = "auto"                 # auto | board | exhaustive | sequential
     dense: str = "auto"                   # auto | cpu | cuda
     max_board_residual_mm: float = 2.0
     min_board_images: int = 3
@@ -91,7 +91,7 @@ class ReconstructionOptions:
         d = _check_keys("reconstruction", d, cls)
         o = cls(**d)
         s = "reconstruction"
-        _enum(s, "matcher", o.matcher, ("auto", "exhaustive", "sequential"))
+        _enum(s, "matcher", o.matcher, ("auto", "board", "exhaustive", "sequential"))
         _enum(s, "dense", o.dense, ("auto", "cpu", "cuda"))
         _enum(s, "camera_model", o.camera_model, ("SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV"))
         _number(s, "max_board_residual_mm", o.max_board_residual_mm, 0, exclusive=True)

@@ -62,29 +62,35 @@ def _reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, boa
                         options: ReconstructionOptions) -> dict:
     import pycolmap
 
-    from reconstruction.board_alignment import align_to_board, transform_model
+    from reconstruction.board_alignment import align_to_board, board_text, transform_model
+    from reconstruction.board_pairs import board_poses, detect_board
     from reconstruction.photos import list_photos, prepare_images
-    from reconstruction.sfm import run_sfm
+    from reconstruction.sfm import run_sfm, stopwatch
 
     timings: dict[str, float] = {}
     pycolmap.set_random_seed(options.seed)
-    t0 = time.perf_counter()
-    photos = list_photos(photos_dir)
-    work = stage / "work"
-    image_dir = work / "images"
-    images = prepare_images(photos, image_dir, inputs.max_image_size_px, inputs.focal_length_px)
-    timings["photos_s"] = time.perf_counter() - t0
-    sfm = run_sfm(image_dir, images, work, options)
+    with stopwatch(timings, "photos"):
+        photos = list_photos(photos_dir)
+        work = stage / "work"
+        image_dir = work / "images"
+        images = prepare_images(photos, image_dir, inputs.max_image_size_px, inputs.focal_length_px)
+    # the board first: photos that do not show it fail here, before minutes of SfM
+    with stopwatch(timings, "board_detection"):
+        detections = detect_board(image_dir, images, board)
+        if len(detections) < options.min_board_images:
+            raise InputError(f"board: only {len(detections)} of {len(images)} photos show the board; expected at "
+                             f"least {options.min_board_images} (reconstruction.min_board_images) — check "
+                             f"{board_text(board)} against the printed board")
+        poses = board_poses(images, detections, board)
+    sfm = run_sfm(image_dir, images, work, options, poses)
     timings.update({k: v for k, v in sfm.timings_s.items() if k.endswith("_s")})
     rec = sfm.reconstruction
-    t0 = time.perf_counter()
-    alignment = align_to_board(rec, image_dir, board, options.max_board_residual_mm, options.min_board_images)
-    transform_model(rec, alignment.world_from_sfm)
-    timings["board_s"] = time.perf_counter() - t0
-    # dense
-    t0 = time.perf_counter()
-    dense = _dense(rec, image_dir, work, options)
-    timings["dense_s"] = time.perf_counter() - t0
+    with stopwatch(timings, "board_alignment"):
+        alignment = align_to_board(rec, image_dir, board, options.max_board_residual_mm, options.min_board_images,
+                                   detections)
+        transform_model(rec, alignment.world_from_sfm)
+    with stopwatch(timings, "dense"):
+        dense = _dense(rec, image_dir, work, options)
     if len(dense.points_mm) == 0:
         raise InputError(f"input.photos: {photos_dir}: the dense reconstruction produced no points; expected "
                          "sharp, overlapping photos of a textured arm")

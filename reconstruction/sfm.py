@@ -39,6 +39,20 @@ class SfmResult:
 
 
 @contextlib.contextmanager
+def stopwatch(timings: dict, name: str):
+    """Record wall time as timings[name + "_s"] and process CPU time (all threads) as [name + "_cpu_s"].
+
+    The CPU time tells the cost of a step on a machine shared with other jobs, where wall time
+    depends on the load."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        yield
+    finally:
+        timings[f"{name}_s"] = time.perf_counter() - t0
+        timings[f"{name}_cpu_s"] = time.process_time() - c0
+
+
+@contextlib.contextmanager
 def _quiet_colmap():
     """Keep COLMAP's glog INFO lines (one per image and pair) out of stderr; warnings still show."""
     import pycolmap
@@ -68,6 +82,7 @@ def extract_features(database: Path, image_dir: Path, images: list[WorkingImage]
     ext.num_threads = options.num_threads
     ext.sift.max_num_features = options.max_num_features
     ext.max_image_size = max(max(im.width, im.height) for im in images)
+    ext.sift.first_octave = tol.SIFT_FIRST_OCTAVE
     groups: dict[tuple, list[WorkingImage]] = {}
     for im in images:
         groups.setdefault((im.width, im.height, round(im.focal_px, 1)), []).append(im)
@@ -93,7 +108,7 @@ def extract_features(database: Path, image_dir: Path, images: list[WorkingImage]
 
 
 def image_pairs(names: list[str], matcher: str) -> list[tuple[str, str]]:
-    """Pairs to match.  exhaustive: all; sequential: SEQUENTIAL_OVERLAP neighbours plus quadratic
+    """Pairs to match by file order.  exhaustive: all; sequential: SEQUENTIAL_OVERLAP neighbours plus quadratic
     ones (i + 2^k), wrapping around because photos are taken walking around the arm."""
     n = len(names)
     if matcher == "exhaustive":
@@ -109,20 +124,39 @@ def image_pairs(names: list[str], matcher: str) -> list[tuple[str, str]]:
     return [(names[i], names[j]) for i, j in sorted(pairs)]
 
 
+def choose_pairs(names: list[str], matcher: str, board_poses: dict | None = None) -> tuple[str, list[tuple[str, str]]]:
+    """The matcher actually used and its pairs.
+
+    auto: pairs guided by the board poses (see reconstruction.board_pairs) when at least
+    BOARD_PAIRS_MIN_IMAGES photos and half of them have a board pose; otherwise exhaustive up to
+    EXHAUSTIVE_MAX_IMAGES photos and sequential beyond.  "board" falls back the same way when
+    the poses are missing or the pairs would not connect all photos.
+    """
+    from reconstruction.board_pairs import board_guided_pairs
+
+    n = len(names)
+    poses = board_poses or {}
+    if matcher in ("auto", "board"):
+        enough = len(poses) >= max(3, n / 2) and (matcher == "board" or n >= tol.BOARD_PAIRS_MIN_IMAGES)
+        pairs = board_guided_pairs(names, poses) if enough else None
+        if pairs is not None:
+            return "board", pairs
+        matcher = "exhaustive" if n <= tol.EXHAUSTIVE_MAX_IMAGES else "sequential"
+    return matcher, image_pairs(names, matcher)
+
+
 def match_features(database: Path, work_dir: Path, names: list[str], options: ReconstructionOptions,
-                   chunk: int = 100) -> str:
+                   board_poses: dict | None = None, chunk: int = 50) -> str:
     """Match and geometrically verify image pairs; returns the matcher used."""
     import pycolmap
 
-    matcher = options.matcher
-    if matcher == "auto":
-        matcher = "exhaustive" if len(names) <= tol.EXHAUSTIVE_MAX_IMAGES else "sequential"
-    pairs = image_pairs(names, matcher)
+    matcher, pairs = choose_pairs(names, options.matcher, board_poses)
     mopts = pycolmap.FeatureMatchingOptions()
     mopts.num_threads = options.num_threads
     vopts = pycolmap.TwoViewGeometryOptions()
     vopts.ransac.random_seed = options.seed       # seeded RANSAC: the same inliers every run
     start = time.perf_counter()
+    log.info("matching (%s): %d pairs of %d images", matcher, len(pairs), len(names))
     for k in range(0, len(pairs), chunk):
         pair_file = work_dir / f"pairs_{k:06d}.txt"
         pair_file.write_text("".join(f"{a} {b}\n" for a, b in pairs[k:k + chunk]))
@@ -173,23 +207,22 @@ def incremental_mapping(database: Path, image_dir: Path, out_dir: Path, n_images
     return max(models.values(), key=lambda r: (r.num_reg_images(), r.num_points3D()))
 
 
-def run_sfm(image_dir: Path, images: list[WorkingImage], work_dir: Path, options: ReconstructionOptions) -> SfmResult:
+def run_sfm(image_dir: Path, images: list[WorkingImage], work_dir: Path, options: ReconstructionOptions,
+            board_poses: dict | None = None) -> SfmResult:
     """Photos -> sparse model.  Raises InputError when too few images register.
 
     image_dir: working images.  work_dir: scratch folder (database, mapper output).
+    board_poses: optional name -> (centre, axis) guesses from the board, to choose the pairs.
     """
     work_dir.mkdir(parents=True, exist_ok=True)
     database = work_dir / "database.db"
-    timings = {}
-    t0 = time.perf_counter()
-    extract_features(database, image_dir, images, options)
-    timings["features_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    matcher = match_features(database, work_dir, [im.name for im in images], options)
-    timings["matching_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    rec = incremental_mapping(database, image_dir, work_dir / "mapper", len(images), options)
-    timings["mapping_s"] = time.perf_counter() - t0
+    timings: dict = {}
+    with stopwatch(timings, "features"):
+        extract_features(database, image_dir, images, options)
+    with stopwatch(timings, "matching"):
+        matcher = match_features(database, work_dir, [im.name for im in images], options, board_poses)
+    with stopwatch(timings, "mapping"):
+        rec = incremental_mapping(database, image_dir, work_dir / "mapper", len(images), options)
     n_reg = rec.num_reg_images() if rec is not None else 0
     need = max(tol.MIN_REGISTERED_IMAGES, int(np.ceil(tol.MIN_REGISTERED_FRACTION * len(images))))
     if n_reg < need:

@@ -14,6 +14,9 @@ MIN_REGISTERED_IMAGES = 3          # absolute floor of registered images
 MIN_REGISTERED_FRACTION = 0.5      # registered / usable photos below this -> error
 EXHAUSTIVE_MAX_IMAGES = 60         # matcher "auto": exhaustive up to this many images
 SEQUENTIAL_OVERLAP = 10            # matcher "sequential": neighbours per image (quadratic overlap on)
+BOARD_PAIR_NEIGHBOURS = 10         # matcher "board": nearest views (by board pose) matched per image
+BOARD_PAIRS_MIN_IMAGES = 16        # matcher "auto": below this many photos exhaustive is cheap enough
+SIFT_FIRST_OCTAVE = 0              # 0: no 2x upsampling; 4x cheaper, enough features at <= 1024 px
 DEFAULT_FOCAL_FACTOR = 1.2         # focal prior = factor * longest side when neither EXIF nor config gives one
 FULL_FRAME_DIAGONAL_MM = 43.27     # 35 mm film diagonal (COLMAP's constant): EXIF FocalLengthIn35mmFilm refers to it
 

@@ -34,6 +34,18 @@ def first_photo(folder: Path) -> Path | None:
     return photos[len(photos) // 8] if photos else None   # not the very first: usually a flat, low view
 
 
+def autocrop(img: np.ndarray, pad: int = 12) -> np.ndarray:
+    """The image without its white margins (renders), padded by ``pad`` pixels."""
+    rgb = img[..., :3].astype(float)
+    if rgb.max() > 1.0:
+        rgb = rgb / 255.0
+    ink = np.argwhere(rgb.min(axis=2) < 0.97)
+    if len(ink) == 0:
+        return img
+    (r0, c0), (r1, c1) = ink.min(axis=0), ink.max(axis=0)
+    return img[max(r0 - pad, 0):r1 + pad + 1, max(c0 - pad, 0):c1 + pad + 1]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default=str(REPO / "configs" / "config.yaml"), help="the case's config (case name, photos)")
@@ -70,10 +82,11 @@ def main(argv: list[str] | None = None) -> int:
     # 2: cropped cloud with every fourth ellipse
     cloud = read_points_ply(res / "cropped.ply")
     ell = read_json(res / "ellipses.json")["ellipses"]
-    lines = [render.ellipse_polyline(e["center_mm"], e["theta_rad"], e["a_mm"], e["b_mm"]) for e in ell[::4]]
+    lines = [render.ellipse_polyline(e["center_mm"], e["theta_rad"], e["a_mm"], e["b_mm"], offset_mm=1.0)
+             for e in ell[::4]]
     cloud_png = render.render_cloud_png(cloud["points"], cloud.get("colors"), tmp / "cloud.png", polylines=lines,
                                         views=(render.OBLIQUE,), view_titles=("",), window_px=(700, 1000),
-                                        point_size=3.0)
+                                        point_size=3.0, line_radius_mm=0.8)
     if photo is None:
         rep = read_points_ply(res / "reconstruction" / "points.ply")
         photo = render.render_cloud_png(rep["points"], rep.get("colors"), tmp / "scan.png", views=(render.OBLIQUE,),
@@ -89,33 +102,35 @@ def main(argv: list[str] | None = None) -> int:
             bodies.append((V, F, colours.get(m.get("role"), (200, 120, 60)), m.get("material", m["stl"])))
     tray = ticket.get("printer", {}).get("tray_mm", [490, 390, 200])
     bodies_png = render.render_bodies_on_tray_png(bodies, tray, tmp / "bodies.png", views=("oblique",),
-                                                  window_px=(1000, 800)) if bodies else None
+                                                  window_px=(1000, 800), oblique_tray_opacity=0.0) if bodies else None
 
-    fig = plt.figure(figsize=(17, 5.2), dpi=args.dpi)
-    widths = [0.75, 0.7, 1.5, 1.25]
-    gs = fig.add_gridspec(1, 4, width_ratios=widths, wspace=0.06)
-    titles = ["1  phone photos on a ChArUco board", "2  metric cloud, cropped, ellipse stack",
-              "3  Yoshimura crease pattern (flat, mm)", "4  multi-material 3MF, flat on the tray"]
+    images = {k: autocrop(plt.imread(str(path))) for k, path in ((0, photo), (1, cloud_png), (3, bodies_png))
+              if path is not None}
+    fold = read_json(res / "design" / "crease_pattern.fold")
+    xy = np.asarray(fold["vertices_coords"], dtype=float)[:, :2]
+    ratios = [images[k].shape[1] / images[k].shape[0] if k in images else 1.0 for k in range(4)]
+    ratios = [min(r, 1.5) for r in ratios]                                      # a wide render shrinks instead
+    ratios[2] = 1.12 * np.ptp(xy[:, 0]) / (1.15 * np.ptp(xy[:, 1]))          # axes, labels and scale bar
+    fig = plt.figure(figsize=(3.6 * sum(ratios) + 1.0, 4.6), dpi=args.dpi)
+    gs = fig.add_gridspec(1, 4, width_ratios=ratios, wspace=0.12, left=0.01, right=0.99, top=0.78, bottom=0.1)
+    titles = ["1  phone photos of the arm\n    on a printed ChArUco board", "2  metric cloud, cropped,\n    ellipse stack",
+              "3  Yoshimura crease pattern\n    (flat, mm; red mountain, blue valley)",
+              "4  multi-material 3MF, flat on the tray\n    (rigid panels, compliant creases)"]
     for k, title in enumerate(titles):
         ax = fig.add_subplot(gs[0, k])
-        if k == 0:
-            ax.imshow(plt.imread(str(photo)))
-            ax.axis("off")
-        elif k == 1:
-            ax.imshow(plt.imread(str(cloud_png)))
-            ax.axis("off")
-        elif k == 2:
-            draw_crease_pattern(ax, read_json(res / "design" / "crease_pattern.fold"))
+        if k == 2:
+            draw_crease_pattern(ax, fold)
             ax.tick_params(labelsize=7)
             ax.xaxis.label.set_size(8)
             ax.yaxis.label.set_size(8)
-        elif bodies_png is not None:
-            img = plt.imread(str(bodies_png))
-            ax.imshow(img)
+            ax.legend(loc="upper right", fontsize=7, framealpha=0.9)
+        else:
+            if k in images:
+                ax.imshow(images[k])
             ax.axis("off")
-        ax.set_title(title, fontsize=11, loc="left")
-    fig.suptitle("Origami orthosis: phone photos of a forearm → patient-specific Yoshimura orthosis, ready to print",
-                 fontsize=13, x=0.01, ha="left")
+        ax.set_title(title, fontsize=10.5, loc="left")
+    fig.suptitle("Origami orthosis: phone photos of a forearm → a patient-specific Yoshimura orthosis, ready to print",
+                 fontsize=13, x=0.01, y=0.98, ha="left")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, bbox_inches="tight", metadata={"Software": None})

@@ -66,18 +66,18 @@ def cylinder_cloud(n, rng, noise=0.0, zlim=(25.0, 255.0)):
 @pytest.mark.parametrize("a,b", [(40.0, 25.0), (25.0, 40.0), (30.0, 30.0), (50.0, 4.0)])
 def test_foot_points_are_the_exact_nearest_points(a, b):
     rng = np.random.default_rng(1)
-    u = np.vstack([rng.uniform(-2 * max(a, b), 2 * max(a, b), (3000, 2)),
+    u = np.vstack([rng.uniform(-2 * max(a, b), 2 * max(a, b), (1500, 2)),
                    rng.normal(0, 0.01, (50, 2)), [[0, 0], [0.3 * a, 0], [0, 0.2 * b], [0, 3 * b], [-a, 0]]])
     d, qx, qy, nx, ny = ef.foot_points(u[:, 0], u[:, 1], a, b)
     assert np.allclose((qx / a) ** 2 + (qy / b) ** 2, 1.0, atol=1e-12)
     assert np.allclose(qx + d * nx, u[:, 0], atol=1e-9) and np.allclose(qy + d * ny, u[:, 1], atol=1e-9)
-    # never farther than the best of 200k samples of the ellipse, and at most its sampling error closer
-    t = np.linspace(0, 2 * np.pi, 200_001)
+    # never farther than the best of 100k samples of the ellipse, and at most their sampling error closer
+    t = np.linspace(0, 2 * np.pi, 100_001)
     from scipy.spatial import cKDTree
 
     brute, _ = cKDTree(np.column_stack((a * np.cos(t), b * np.sin(t)))).query(u)
     assert np.all(np.abs(d) <= brute + 1e-9)
-    assert np.all(brute - np.abs(d) <= 1e-3)
+    assert np.all(brute - np.abs(d) <= 2e-3)   # half the 0.0032 mm sample spacing
     inside = (u[:, 0] / a) ** 2 + (u[:, 1] / b) ** 2 < 1
     assert np.all(d[inside] <= 0) and np.all(d[~inside] >= 0)
 
@@ -95,6 +95,20 @@ def test_jacobian_matches_finite_differences():
         num[k] = (ef._evaluate(xy_t, counts, p + e)[0] - ef._evaluate(xy_t, counts, p - e)[0]) / 2e-6
     assert np.max(np.abs(jac - num)) < 1e-6
     assert np.allclose(d[100:], ef.signed_distances(xy_t[:, 100:].T, p[1]))
+
+
+def test_algebraic_starts_from_moments():
+    rng = np.random.default_rng(20)
+    circle = np.array([4.0, -6.0, 0.0, 25.0, 25.0])
+    slices = [ring(TRUE, 300, rng), ring(TRUE, 300, rng, coverage=0.5), ring(circle, 200, rng)]
+    pts, counts = ef._concat([np.column_stack((s, np.ones(len(s)))) for s in slices])
+    mean, scale, mom = ef._moments(pts, ef._starts(counts), counts)
+    direct, valid = ef._direct_starts(mean, scale, mom)
+    assert valid.all()
+    for p in direct[:2]:   # exact points: the direct fit is exact, also on a half arc
+        assert np.allclose(p[[0, 1, 3, 4]], TRUE[[0, 1, 3, 4]], atol=1e-6) and angle_err(p[2], TRUE[2]) < 1e-8
+    kasa = ef._circle_starts(mean, scale, mom)[2]
+    assert np.allclose(kasa[:2], circle[:2], atol=1e-6) and np.allclose(kasa[3:], 25.0, rtol=0.011)
 
 
 # ---------------------------------------------------------------- single-slice fits

@@ -4,6 +4,7 @@ ticket, placement, determinism, tray refusal, patient label, CLI."""
 from __future__ import annotations
 
 import json
+import locale
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -220,8 +221,10 @@ def test_read_back_catches_wrong_material_open_mesh_and_off_tray(tmp_path):
     body = PrintBody("tet", "VeroWhitePlus", (240, 240, 235, 255), v, t)
     place = np.column_stack([np.eye(3), [100.0, 100.0, 0.0]])
     path = tmp_path / "t.3mf"
+    encoding = locale.getpreferredencoding(False)
     write_3mf(path, [body], place, {"Application": "test"})
     assert check_3mf(path, [body], place, TRAY)["warnings"] == 0
+    assert locale.getpreferredencoding(False) == encoding       # lib3mf's writer sets LC_ALL=C; undone
     other = PrintBody("tet", "Agilus30Black", (45, 45, 45, 255), v, t)
     with pytest.raises(ThreeMFError, match="material"):
         check_3mf(path, [other], place, TRAY)

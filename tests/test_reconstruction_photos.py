@@ -77,11 +77,19 @@ def test_corrupt_images_are_named_and_too_few_remain(tmp_path, caplog):
 
 
 def test_too_few_registered_images(tmp_path):
+    """Three photos of the bare board and five unrelated textures: the board is seen, but SfM cannot
+    register most photos."""
+    from reconstruction_helpers import look_at, render_board_view
+
     photos = tmp_path / "photos"
-    _noise_images(photos, 5)                       # unrelated textures: nothing can be registered
+    _noise_images(photos, 5)
+    for k, eye in enumerate([(0, -300, 500), (60, -280, 500), (-60, -280, 500)]):
+        r, t = look_at(np.asarray(eye, float), np.zeros(3))
+        grey = render_board_view(SPEC, r, t, 700.0, (640, 480))
+        cv2.imwrite(str(photos / f"board_{k}.png"), cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR))
     out = tmp_path / "res" / "reconstruction"
-    with pytest.raises(InputError, match=r"only \d+ of 5 photos could be registered"):
-        _run(photos, out, max_num_features=512)
+    with pytest.raises(InputError, match=r"only \d+ of 8 photos could be registered"):
+        _run(photos, out, max_num_features=1024)
     _assert_no_outputs(out)
 
 
@@ -94,7 +102,7 @@ def fake_sfm(monkeypatch, tmp_path):
     def install(render_spec):
         rec, image_dir, _ = board_scene(tmp_path / "scene", render_spec=render_spec)
 
-        def run_sfm(image_dir_, images, work_dir, options):
+        def run_sfm(image_dir_, images, work_dir, options, board_poses=None):
             assert sorted(im.name for im in images) == sorted(rec.image(i).name for i in rec.reg_image_ids())
             return sfm.SfmResult(rec, len(images), rec.num_reg_images(), 0, 0.0, {"matcher": "fake"})
 
@@ -108,7 +116,7 @@ def fake_sfm(monkeypatch, tmp_path):
 def test_fewer_than_three_images_see_the_board(fake_sfm, tmp_path):
     photos = fake_sfm(fake_sfm.BoardSpec("DICT_4X4_50", 7, 5, 40.0, 30.0))   # a different dictionary
     out = tmp_path / "res" / "reconstruction"
-    with pytest.raises(InputError, match=r"^board: only 0 of 8 registered photos show the board; expected at least 3"):
+    with pytest.raises(InputError, match=r"^board: only 0 of 8 (registered )?photos show the board; expected at least 3"):
         _run(photos, out)
     _assert_no_outputs(out)
 

@@ -101,6 +101,8 @@ CHECK_JS = r"""
       }
       const wanted = decodeURIComponent((location.hash || "").replace(/^#show=/, ""));
       const target = results[wanted] ? wanted : Object.keys(imgs)[0];
+      const home = Object.keys(categories).find((c) => Object.values(categories[c]).some((l) => l.includes(target)));
+      if (home) { now(() => app.setView({navbarMode: "menu"})); now(() => app.showCategory(home)); }
       now(() => app.setView({content: "img", contentPath: results[target].data_uri, resultPath: target}));
       const shown = Array.from(document.querySelectorAll("img")).find(
         (i) => i.src === results[target].data_uri && !box.contains(i));

@@ -7,19 +7,15 @@
 # Captions are resolved relative to this file, hence ../../report/.
 
 DESIGN_DIR = f"results/{CASE}/design"
-
-
-def design_inputs(wildcards):
-    """ellipses.json, plus the sweep's selected.json when the design is chosen automatically."""
-    inputs = {"ellipses": f"results/{CASE}/ellipses.json"}
-    if config["design"].get("select", "manual") == "auto":
-        inputs["selected"] = f"results/{CASE}/sweep/selected.json"
-    return inputs
+# ellipses.json, plus the sweep's selected.json when the design is chosen automatically
+DESIGN_INPUTS = {"ellipses": f"results/{CASE}/ellipses.json"}
+if config["design"].get("select", "manual") == "auto":
+    DESIGN_INPUTS["selected"] = f"results/{CASE}/sweep/selected.json"
 
 
 rule design:
     input:
-        unpack(design_inputs),
+        **DESIGN_INPUTS,
     output:
         design=f"{DESIGN_DIR}/design.json",
         folded=f"{DESIGN_DIR}/folded.ply",
@@ -32,7 +28,7 @@ rule design:
         ),
     params:
         options=json.dumps(config["design"], sort_keys=True),
-        out_dir=DESIGN_DIR,
+        out_dir=lambda wildcards, output: os.path.dirname(output.design),
         selected=lambda wildcards, input: f"--selected {input.selected}" if "selected" in input.keys() else "",
     threads: 1
     resources:

@@ -59,9 +59,11 @@ properties:
     default: {}
     properties:
       matcher:
-        enum: [auto, exhaustive, sequential]
+        enum: [auto, board, exhaustive, sequential]
         default: auto
-        description: auto = exhaustive up to 60 images, sequential beyond
+        description: >
+          auto = board (each photo with its 10 nearest views by the pose the board gives) from 16
+          photos on, else exhaustive up to 60 images, sequential beyond
       dense:
         enum: [auto, cpu, cuda]
         default: auto

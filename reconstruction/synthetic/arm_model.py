@@ -66,12 +66,12 @@ GT_HEIGHTS_MM = np.arange(30.0, 250.0 + 1e-9, 5.0)  # ground-truth ellipse heigh
 N_TUBE_AROUND = 48          # vertices per tube ring
 TUBE_AXIS_SAMPLES = 36      # rings along a tube axis
 TUBE_CAP_RINGS = 8          # rings on each hemispherical end cap
-THUMB_EXIT_Z = 256.0        # height where the thumb axis crosses the thumb crop plane
+THUMB_EXIT_Z = 238.0        # height where the thumb axis leaves the body surface (the section's +x extreme)
 THUMB_DEPTH_MM = 16.0       # the axis starts this far back along THUMB_DIR, inside the palm
 THUMB_DIR = (0.8, 0.0, 0.6)           # first part: along the crop plane's normal (up and out, +x)
 THUMB_TIP_DIR = (0.45, 0.10, 0.89)    # the distal part turns upwards
-THUMB_LENGTHS_MM = (10.0, 28.0, 34.0)  # straight past the plane, then Bezier control legs
-THUMB_RADII_MM = (9.5, 9.0, 8.0, 7.5)  # at root, plane crossing, bend, tip
+THUMB_LENGTHS_MM = (12.0, 22.0, 32.0)  # straight past the body surface, then Bezier control legs
+THUMB_RADII_MM = (9.5, 9.0, 8.0, 7.5)  # at root, body-surface crossing, bend, tip
 FINGER_ROOT_Z = 273.0       # finger axes start here, inside the palm dome
 FINGERS = (  # name, offset along the palm's major axis (mm), radius (mm), length (mm), splay (rad)
     ("index", 26.0, 8.0, 75.0, 0.10),
@@ -286,22 +286,26 @@ def thumb_plane() -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(plane["point_mm"], float), _unit(plane["normal"])
 
 
-def thumb_axis() -> tuple[np.ndarray, np.ndarray]:
-    """Thumb axis (K, 3) and radii (K,), leaving the palm's +x face up and out.
-
-    The axis crosses the thumb crop plane at height THUMB_EXIT_Z, at the y of the body's +x
-    extreme there, along THUMB_DIR (the plane normal, so the tube's section by the plane is a
-    disc); it starts THUMB_DEPTH_MM back inside the palm, runs straight to THUMB_LENGTHS_MM[0]
-    past the plane, then bends upwards along a quadratic Bezier (C1 at the joint).
-    """
-    q0, n = thumb_plane()
-    d0 = _unit(THUMB_DIR)
+def thumb_exit_point() -> np.ndarray:
+    """(3,) where the thumb axis leaves the body: the +x extreme of the section at THUMB_EXIT_Z."""
     prof = body_profile(np.array([THUMB_EXIT_Z]))
     a, b, th = prof["a_mm"][0], prof["b_mm"][0], prof["theta_rad"][0]
     t_ext = np.arctan2(-b * np.sin(th), a * np.cos(th))          # normal of the section along +x
-    y_ext = ellipse_points(prof, np.array([t_ext]))[0, 0, 1]
-    x_cross = q0[0] - (n[2] * (THUMB_EXIT_Z - q0[2]) + n[1] * (y_ext - q0[1])) / n[0]
-    cross = np.array([x_cross, y_ext, THUMB_EXIT_Z])
+    x_ext, y_ext = ellipse_points(prof, np.array([t_ext]))[0, 0]
+    return np.array([x_ext, y_ext, THUMB_EXIT_Z])
+
+
+def thumb_axis() -> tuple[np.ndarray, np.ndarray]:
+    """Thumb axis (K, 3) and radii (K,), leaving the palm's +x face up and out.
+
+    The axis leaves the body surface at height THUMB_EXIT_Z, at the section's +x extreme
+    (:func:`thumb_exit_point`), along THUMB_DIR (the thumb plane's normal, so the tube's
+    section by the plane is a disc); it starts THUMB_DEPTH_MM back inside the palm, runs
+    straight to THUMB_LENGTHS_MM[0] past the body surface, then bends upwards along a
+    quadratic Bezier (C1 at the joint).  The radius is THUMB_RADII_MM[1] at the body surface.
+    """
+    d0 = _unit(THUMB_DIR)
+    cross = thumb_exit_point()
     root = cross - THUMB_DEPTH_MM * d0
     joint = cross + THUMB_LENGTHS_MM[0] * d0
     ctrl = joint + THUMB_LENGTHS_MM[1] * d0
@@ -372,35 +376,140 @@ def build_arm_mesh() -> ArmMesh:
 
 
 # --- consistency with the crop ---------------------------------------------------------
+CUT_REPORT_HEIGHTS_MM = (230.0, 235.0, 240.0, 245.0, 250.0)   # GT heights beside the thumb
+UNTOUCHED_TO_MM = 222.0      # GT heights up to 220 with their +-2 mm bands: neither plane nor thumb reach them
+SAMPLES_PER_EDGE = 4         # crop_report samples each thumb face at SAMPLES_PER_EDGE^2 sub-triangle centroids
+
+
 def _plane_distance(points_mm: np.ndarray, point: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return (np.asarray(points_mm) - point) @ normal
 
 
-def crop_report(mesh: ArmMesh | None = None) -> dict[str, float]:
-    """Margins (mm) showing the crop removes thumb and fingers and keeps the body's GT bands.
+def kept_by_crop(points_mm: np.ndarray) -> np.ndarray:
+    """(N,) bool: the crop keeps the point (z >= base_mm and on the kept side of every plane)."""
+    p = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    keep = p[:, 2] >= CROP["base_mm"]
+    for plane in CROP["planes"]:
+        keep &= _plane_distance(p, np.asarray(plane["point_mm"], float), _unit(plane["normal"])) <= 0.0
+    return keep
 
-    * ``body_to_thumb_plane_max_mm_z<=242``: largest signed distance (positive = removed side) of the
-      body's section ellipses at z <= 242 from the thumb plane (must be < 0);
-    * ``thumb_outside_body_kept_side_count``: thumb vertices outside the body (rho > 1) on the kept
-      side of the thumb plane (must be 0); ``thumb_kept_side_max_rho``: their largest rho;
-    * ``finger_min_z_mm``: lowest finger vertex (must be above the fingers plane);
-    * ``body_sliver_depth_mm_z<=252``: deepest body point (along the normal) cut by the thumb plane
-      within the bands of the GT heights (z <= 252).
+
+def section_distance_mm(points_mm: np.ndarray) -> np.ndarray:
+    """(N,) signed distance (mm, positive outside) of points (N, 3) to the body surface within
+    their horizontal section (foot point on the section ellipse by Newton's method); an upper
+    bound of the 3-D distance to the surface."""
+    rho, _, prof = to_section_coords(points_mm)
+    p = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    d = p[:, :2] - prof["center_mm"]
+    a, b, th = prof["a_mm"], prof["b_mm"], prof["theta_rad"]
+    x = np.abs(d[:, 0] * np.cos(th) + d[:, 1] * np.sin(th))
+    y = np.abs(-d[:, 0] * np.sin(th) + d[:, 1] * np.cos(th))
+    t = np.arctan2(a * y, b * x)
+    for _ in range(30):
+        f = (a * a - b * b) * np.cos(t) * np.sin(t) - x * a * np.sin(t) + y * b * np.cos(t)
+        df = (a * a - b * b) * np.cos(2 * t) - x * a * np.cos(t) - y * b * np.sin(t)
+        t = np.clip(t - f / np.where(np.abs(df) < 1e-12, -1e-12, df), 0.0, 0.5 * np.pi)
+    return np.where(rho > 1.0, 1.0, -1.0) * np.hypot(x - a * np.cos(t), y - b * np.sin(t))
+
+
+def _face_samples(vertices: np.ndarray, faces: np.ndarray, k: int = SAMPLES_PER_EDGE) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids (F k^2, 3) of the k^2 sub-triangles of every face and the area (F k^2,) each stands for."""
+    i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+    up = (i + j < k)
+    bary = [np.stack([i[up] + 1 / 3, j[up] + 1 / 3], -1)]           # upward sub-triangles
+    down = (i + j < k - 1)
+    bary.append(np.stack([i[down] + 2 / 3, j[down] + 2 / 3], -1))   # downward ones
+    uv = np.concatenate(bary) / k                                   # (k^2, 2)
+    tri = vertices[faces]                                           # (F, 3, 3)
+    pts = tri[:, None, 0] + uv[None, :, :1] * (tri[:, None, 1] - tri[:, None, 0]) \
+        + uv[None, :, 1:] * (tri[:, None, 2] - tri[:, None, 0])
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    return pts.reshape(-1, 3), np.repeat(area / len(uv), len(uv))
+
+
+def _exit_heights(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Heights (E,) where the mesh edges of a part cross the body surface (rho = 1, linear in rho)."""
+    e = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1), axis=0)
+    rho = to_section_coords(vertices)[0] - 1.0
+    cross = rho[e[:, 0]] * rho[e[:, 1]] < 0.0
+    r0, r1 = rho[e[cross, 0]], rho[e[cross, 1]]
+    s = r0 / (r0 - r1)
+    return vertices[e[cross, 0], 2] + s * (vertices[e[cross, 1], 2] - vertices[e[cross, 0], 2])
+
+
+def crop_report(mesh: ArmMesh | None = None) -> dict:
+    """Margins (mm) showing what the crop of configs/config.yaml keeps of body, thumb and fingers.
+
+    The thumb leaves the palm's +x face between the rings at 220 and 250 (as on the paper's arm,
+    H ~ 23 cm), where the fixed thumb plane lies a few mm outside the body (it meets the +x face
+    at z ~ 245.5 and cuts an arc off every section above).  So, as on a real arm, the crop cannot
+    separate thumb and palm exactly there: a thin collar of thumb root stays on the kept side
+    next to the body surface, and the top sections lose a short arc.
+
+    Body (exact section ellipses, every 0.25 mm from base - 2 to 252):
+
+    * ``body_to_thumb_plane_max_mm_z<=222``: largest signed distance (positive = removed side) of
+      the sections at z <= 222 (GT heights to 220 with their bands) from the thumb plane (< 0);
+    * ``body_cut_from_z_mm``: lowest height whose section the thumb plane cuts;
+    * ``body_cut_share_by_height``: share of the section's perimeter on the removed side at the GT
+      heights 230..250 (the remaining points still lie exactly on the true ellipse);
+    * ``body_sliver_depth_mm_z<=252``: deepest body point (along the normal) cut by the thumb plane.
+
+    Thumb (its mesh vertices; distances and areas from SAMPLES_PER_EDGE^2 points per face):
+
+    * ``thumb_exit_axis_z_mm``: where the thumb axis leaves the body surface;
+      ``thumb_exit_z_range_mm``: lowest and highest point of the line where the thumb surface
+      meets the body surface; ``thumb_outside_body_min_z_mm``: lowest thumb vertex outside the body;
+    * ``thumb_outside_body_kept_side_count``: thumb vertices outside the body (rho > 1) that the
+      crop keeps, ``..._share`` of all thumb vertices outside the body;
+    * ``thumb_kept_side_max_distance_mm``: farthest kept thumb surface point outside the body from
+      the body surface (in its horizontal section, an upper bound of the 3-D distance);
+      ``thumb_kept_side_z_range_mm`` its heights; ``thumb_kept_side_area_mm2`` its area and
+      ``thumb_kept_side_area_share`` that share of the thumb surface outside the body;
+    * ``finger_min_z_mm``: lowest finger vertex (must be above the fingers plane).
     """
     mesh = build_arm_mesh() if mesh is None else mesh
     q, n = thumb_plane()
     z = np.arange(CROP["base_mm"] - 2.0, 252.0 + 1e-9, 0.25)
-    pts = ellipse_points(body_profile(z), np.linspace(0, 2 * np.pi, 2048, endpoint=False))   # (Z, T, 2)
+    t = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
+    prof = body_profile(z)
+    pts = ellipse_points(prof, t)                                                              # (Z, T, 2)
     p3 = np.concatenate([pts, np.broadcast_to(z[:, None, None], pts.shape[:2] + (1,))], axis=2)
     dist = _plane_distance(p3, q, n).max(axis=1)                                               # (Z,)
-    thumb_v, _ = mesh.part("thumb")
-    kept = _plane_distance(thumb_v, q, n) <= 0.0
-    rho, _, _ = to_section_coords(thumb_v[kept])
+    cut_from = None
+    if np.any(dist > 0.0):                                  # first section reaching the plane (linear in z)
+        i = int(np.argmax(dist > 0.0))
+        cut_from = float(z[i] if i == 0 else z[i - 1] - dist[i - 1] * (z[i] - z[i - 1]) / (dist[i] - dist[i - 1]))
+    h = np.asarray(CUT_REPORT_HEIGHTS_MM)
+    ph = body_profile(h)
+    xy = ellipse_points(ph, t)                                                                 # (H, T, 2)
+    speed = np.hypot(ph["a_mm"][:, None] * np.sin(t), ph["b_mm"][:, None] * np.cos(t))         # |dp/dt|
+    removed = (xy[..., 0] - q[0]) * n[0] + (xy[..., 1] - q[1]) * n[1] + (h[:, None] - q[2]) * n[2] > 0.0
+    share = (speed * removed).sum(axis=1) / speed.sum(axis=1)
+
+    thumb_v, thumb_f = mesh.part("thumb")
+    outside = to_section_coords(thumb_v)[0] > 1.0
+    kept_out = outside & kept_by_crop(thumb_v)
+    sp, sa = _face_samples(thumb_v, thumb_f)
+    sd = section_distance_mm(sp)
+    s_out = sd > 0.0
+    s_kept = s_out & kept_by_crop(sp)
+    exits = _exit_heights(thumb_v, thumb_f)
     finger_z = np.concatenate([mesh.part(name)[0][:, 2] for name, *_ in FINGERS])
     return {
-        "body_to_thumb_plane_max_mm_z<=242": float(dist[z <= 242.0].max()),
+        "body_to_thumb_plane_max_mm_z<=222": float(dist[z <= UNTOUCHED_TO_MM].max()),
+        "body_cut_from_z_mm": cut_from,
+        "body_cut_share_by_height": {f"{v:g}": float(s) for v, s in zip(h, share)},
         "body_sliver_depth_mm_z<=252": float(max(0.0, dist.max())),
-        "thumb_outside_body_kept_side_count": int(np.count_nonzero(rho > 1.0)),
-        "thumb_kept_side_max_rho": float(rho.max()) if len(rho) else 0.0,
+        "thumb_exit_axis_z_mm": float(THUMB_EXIT_Z),
+        "thumb_exit_z_range_mm": [float(exits.min()), float(exits.max())],
+        "thumb_outside_body_min_z_mm": float(thumb_v[outside, 2].min()),
+        "thumb_outside_body_kept_side_count": int(np.count_nonzero(kept_out)),
+        "thumb_outside_body_kept_side_share": float(np.count_nonzero(kept_out) / max(1, np.count_nonzero(outside))),
+        "thumb_kept_side_max_distance_mm": float(sd[s_kept].max()) if np.any(s_kept) else 0.0,
+        "thumb_kept_side_z_range_mm": ([float(sp[s_kept, 2].min()), float(sp[s_kept, 2].max())]
+                                       if np.any(s_kept) else []),
+        "thumb_kept_side_area_mm2": float(sa[s_kept].sum()),
+        "thumb_kept_side_area_share": float(sa[s_kept].sum() / sa[s_out].sum()),
         "finger_min_z_mm": float(finger_z.min()),
     }
