@@ -86,3 +86,10 @@ def test_cli_check_config_bad_file_exits_2(tmp_path):
                           cwd=REPO, capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"error: {path}: not valid YAML at line 2"
+
+
+def test_docs_key_table_is_generated_from_the_schema():
+    from pipeline.config_doc import DOC_PATH, render
+
+    doc = DOC_PATH.read_text()
+    assert render(doc) == doc, "docs/config.md is out of date: run `python -m pipeline.config_doc`"

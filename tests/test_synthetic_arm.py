@@ -205,12 +205,54 @@ def test_mesh_parts_are_closed_and_sized(gt):
     assert bundle_mb < 15.0
 
 
-def test_crop_removes_thumb_and_fingers_and_keeps_the_body():
+def test_crop_margins_thumb_leaves_through_the_orthosis_wall():
+    """The thumb crosses the orthosis side wall between the rings at 220 and 250 (paper: H ~ 23 cm);
+    the fixed thumb plane removes it as far as the geometry allows (arm_model docstring)."""
     r = am.crop_report()
-    assert r["thumb_outside_body_kept_side_count"] == 0
-    assert r["finger_min_z_mm"] > 262.0 + 2.0
-    assert r["body_to_thumb_plane_max_mm_z<=242"] < -1.0
+    # GT sections up to 220 with their +-2 mm bands: untouched by the thumb plane and by the thumb
+    assert r["body_to_thumb_plane_max_mm_z<=222"] < -10.0
+    lo, hi = r["thumb_exit_z_range_mm"]
+    assert 225.0 < lo < 230.0 and 245.0 < hi < 250.0, (lo, hi)
+    assert 236.0 <= r["thumb_exit_axis_z_mm"] <= 242.0
+    assert r["thumb_outside_body_min_z_mm"] > 222.0 + 3.0
+    # the plane cuts the body only at the top of the thumb's band (partial arcs at 250), shallowly
+    shares = r["body_cut_share_by_height"]
+    assert shares["230"] == shares["235"] == shares["240"] == 0.0
+    assert 245.0 < r["body_cut_from_z_mm"] < 247.5
+    assert shares["245"] == 0.0 and 0.15 < shares["250"] < 0.35
     assert r["body_sliver_depth_mm_z<=252"] < 5.0
+    # what the crop keeps of the thumb outside the body: a collar at its root, next to the body surface
+    assert 0 < r["thumb_outside_body_kept_side_count"] and r["thumb_outside_body_kept_side_share"] < 0.1
+    assert r["thumb_kept_side_max_distance_mm"] < 9.0
+    assert r["thumb_kept_side_area_share"] < 0.1 and r["thumb_kept_side_area_mm2"] < 350.0
+    z0, z1 = r["thumb_kept_side_z_range_mm"]
+    assert lo - 0.5 <= z0 and z1 < r["body_cut_from_z_mm"] + 0.5
+    assert r["finger_min_z_mm"] > 262.0 + 2.0
+
+
+def test_bundled_thumb_against_the_crop(gt):
+    """On the saved mesh: the thumb surface outside the body lies above the 220 band; what the
+    crop keeps of it stays within 9 mm of the body (point-to-ellipse distance in its section);
+    beyond the thumb plane, plenty of it lies between the rings at 220 and 250 (the thumb hole)."""
+    import trimesh
+
+    mesh = trimesh.load(DATA / gt["mesh"]["path"], process=False)
+    vs, ve = gt["mesh"]["parts"]["thumb"]["vertices"]
+    v = np.asarray(mesh.vertices[vs:ve], np.float64)
+    rho, _, _ = am.to_section_coords(v)
+    out = v[rho > 1.0]
+    assert out[:, 2].min() > 222.0 + 3.0
+    crop = gt["crop"]
+    side = {p["name"]: (out - p["point_mm"]) @ (np.array(p["normal"]) / np.linalg.norm(p["normal"]))
+            for p in crop["planes"]}
+    kept = out[(side["thumb"] <= 0.0) & (side["fingers"] <= 0.0) & (out[:, 2] >= crop["base_mm"])]
+    assert len(kept) > 0
+    prof = am.body_profile(kept[:, 2])
+    dist = np.array([point_to_ellipse_mm(p[None, :2], prof["center_mm"][i], prof["theta_rad"][i], prof["a_mm"][i],
+                                         prof["b_mm"][i])[0] for i, p in enumerate(kept)])
+    assert dist.max() < 9.0, (len(kept), dist.max())
+    beside = (side["thumb"] > 0.0) & (out[:, 2] > 220.0) & (out[:, 2] < 250.0)
+    assert np.count_nonzero(beside) >= 200
 
 
 # --- (c) ground-truth cameras against detected ChArUco corners ----------------------------------
@@ -235,6 +277,10 @@ def test_report_every_view_sees_enough_markers(gt):
     report = json.loads((DATA / gt["files"]["report"]).read_text())
     assert len(report["images"]) == len(gt["images"])
     assert report["min_markers_detected"] >= gt["generator"]["options"]["min_markers"]
+    margins, model = report["crop_margins_mm"], am.crop_report()
+    assert set(margins) == set(model)
+    for key in ("thumb_exit_axis_z_mm", "thumb_kept_side_max_distance_mm", "body_cut_from_z_mm"):
+        assert abs(margins[key] - model[key]) < 1e-6, key
 
 
 # --- (d) EXIF ------------------------------------------------------------------------------------

@@ -26,6 +26,7 @@ properties:
       scan_units:
         enum: [mm, m]
         default: mm
+        description: units of the scan file's coordinates
       align:
         enum: [keep, auto]
         default: keep
@@ -51,8 +52,8 @@ properties:
         description: an OpenCV predefined ArUco dictionary name
       squares_x: {type: integer, minimum: 2, description: chessboard columns}
       squares_y: {type: integer, minimum: 2, description: chessboard rows}
-      square_mm: {type: number, exclusiveMinimum: 0}
-      marker_mm: {type: number, exclusiveMinimum: 0}
+      square_mm: {type: number, exclusiveMinimum: 0, description: printed side of a chessboard square (mm; measure the print)}
+      marker_mm: {type: number, exclusiveMinimum: 0, description: printed side of an ArUco marker (mm), smaller than square_mm}
   reconstruction:
     type: object
     additionalProperties: false
@@ -77,6 +78,7 @@ properties:
         type: integer
         minimum: 3
         default: 3
+        description: fewest registered images that must see the board
       camera_model:
         enum: [SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV]
         default: SIMPLE_RADIAL

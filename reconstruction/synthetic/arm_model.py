@@ -16,13 +16,18 @@ the palm.  The geometry is laid out for the crop of configs/config.yaml (CROP):
 
 * the base cut (z < 30) and the fingers plane (z > 262) remove only body below 30,
   body above 262 and all finger surface (finger tubes lie entirely above z = 264);
-* the thumb plane through (30, 0, 232), normal (0.8, 0, 0.6) removes every part of
-  the thumb tube that is outside the body (the thumb leaves the palm's +x face
-  above z ~ 250, its root lies inside the palm from z ~ 237); it also shaves a shallow
-  sliver off the body's +x face from z ~ 246 up (9 % of the section's eccentric angle
-  at z = 247, 19 % at 250, depth <= 2.3 mm at 250), so the 245 band's top and the 250
-  section lose a short arc (the remaining points still lie exactly on the true
-  ellipse); sections up to 240 with their +-2 mm bands are untouched (>= 2.4 mm clear).
+* the thumb leaves the palm's +x face between z ~ 227.5 and 249 (axis at THUMB_EXIT_Z = 238),
+  so it crosses the orthosis (rings 30..250) between its rings at 220 and 250, as on the
+  paper's arm (the thumb left it at H ~ 23 cm, through the side wall); its root lies inside
+  the palm and no thumb surface outside the body comes below z ~ 227;
+* the thumb plane through (30, 0, 232), normal (0.8, 0, 0.6) lies 10..0 mm outside the +x
+  face at the thumb's heights (it reaches the face at z ~ 246), so, as on a real arm, it
+  cannot separate thumb and palm exactly: it removes the thumb beyond it, but a collar of
+  thumb root next to the body stays on the kept side (~7.5 % of the thumb surface outside the
+  body, z ~ 228..246, at most ~8.6 mm from the body surface, farthest at the exit's lower edge);
+  and it cuts an arc off the body's +x face from z ~ 246 up (25 % of the perimeter at 250,
+  depth <= 2.3 mm; the remaining points still lie exactly on the true ellipse); sections up to
+  220 with their +-2 mm bands are untouched by plane (>= 12 mm clear) and thumb.
 
 :func:`crop_report` measures these margins.
 """
@@ -441,8 +446,8 @@ def crop_report(mesh: ArmMesh | None = None) -> dict:
     """Margins (mm) showing what the crop of configs/config.yaml keeps of body, thumb and fingers.
 
     The thumb leaves the palm's +x face between the rings at 220 and 250 (as on the paper's arm,
-    H ~ 23 cm), where the fixed thumb plane lies a few mm outside the body (it meets the +x face
-    at z ~ 245.5 and cuts an arc off every section above).  So, as on a real arm, the crop cannot
+    H ~ 23 cm), where the fixed thumb plane lies up to 10 mm outside the body (it meets the +x face
+    at z ~ 246 and cuts an arc off every section above).  So, as on a real arm, the crop cannot
     separate thumb and palm exactly there: a thin collar of thumb root stays on the kept side
     next to the body surface, and the top sections lose a short arc.
 
