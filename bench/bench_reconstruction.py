@@ -17,6 +17,7 @@ Writes ``bench.json`` into --out and prints a table.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import shutil
 import sys
@@ -49,11 +50,11 @@ def camera_errors(sparse_dir: Path, ground_truth: dict) -> dict:
     from reconstruction.similarity import umeyama
 
     rec = pycolmap.Reconstruction(str(sparse_dir))
-    truth = {Path(im["name"]).name: np.asarray(im["world_from_cam"], float)[:3, 3] for im in ground_truth["images"]}
+    truth = {Path(im["name"]).stem: np.asarray(im["world_from_cam"], float)[:3, 3] for im in ground_truth["images"]}
     est, ref = [], []
     for image_id in rec.reg_image_ids():
         image = rec.image(image_id)
-        name = image.name[:-4] if image.name.endswith(".png") and image.name[:-4] in truth else image.name
+        name = Path(image.name).stem
         if name in truth:
             est.append(image.projection_center())
             ref.append(truth[name])
@@ -113,6 +114,8 @@ def run_once(data: Path, out: Path, config: dict, views: int | None) -> dict:
         "dense_arm_share_within_2mm": float(np.mean(all_dist <= 2.0)),
         **camera_errors(out / "reconstruction" / "sparse", gt),
         "timings_s": timings,
+        "sha256": {rel: hashlib.sha256((out / rel).read_bytes()).hexdigest()[:16]
+                   for rel in ("reconstruction/points.ply", "reconstruction/sparse/images.bin", "cropped.ply")},
     }
 
 
@@ -147,6 +150,8 @@ def main() -> int:
               f"{r['camera_centre_rms_mm']:.2f}mm RMS")
     if args.repeat > 1:
         a = np.array([[r["points_30_200"], r["median_mm"], r["scale_error_pct"]] for r in runs])
+        same = all(r["sha256"] == runs[0]["sha256"] for r in runs)
+        print(f"outputs byte-identical across runs: {same} {[r['sha256'] for r in runs]}")
         print(f"repeatability: points {a[:, 0].min():.0f}..{a[:, 0].max():.0f}, median "
               f"{a[:, 1].min():.4f}..{a[:, 1].max():.4f} mm, scale {a[:, 2].min():+.5f}..{a[:, 2].max():+.5f} %")
     r = runs[-1]

@@ -60,9 +60,12 @@ def save_crop_figure(path: str | Path, points_mm: np.ndarray, keep: np.ndarray, 
     if len(sel) > max_points:
         sel = np.sort(rng.choice(len(sel), max_points, replace=False))
     p, k = points_mm[sel], keep[sel]
-    lo = points_mm.min(0) if len(points_mm) else np.zeros(3)
-    hi = points_mm.max(0) if len(points_mm) else np.ones(3)
-    fig = plt.figure(figsize=(13, 5.5), dpi=110)
+    # frame the kept points (plus a margin): far-away strays must not shrink the arm to a dot
+    ref = points_mm[keep] if keep.any() else points_mm
+    lo = ref.min(0) - 40.0 if len(ref) else np.zeros(3)
+    hi = ref.max(0) + 40.0 if len(ref) else np.ones(3)
+    lo[2] = min(lo[2], options.base_mm - 40.0)
+    fig = plt.figure(figsize=(12, 6.5), dpi=110)
     colors = plt.cm.tab10(np.arange(3))
     for col, (axes, name) in enumerate((((0, 2), "front (x-z)"), ((1, 2), "side (y-z)"))):
         ax = fig.add_subplot(1, 3, col + 1)
@@ -78,8 +81,8 @@ def save_crop_figure(path: str | Path, points_mm: np.ndarray, keep: np.ndarray, 
                 arrow = np.asarray(plane.normal)[[i, j]] * 15.0
                 pt = np.asarray(plane.point_mm)[[i, j]]
                 ax.annotate("", pt + arrow, pt, arrowprops=dict(arrowstyle="->", color=c))
-        ax.set_xlim(lo[i] - 10, hi[i] + 10)
-        ax.set_ylim(lo[j] - 10, hi[j] + 10)
+        ax.set_xlim(lo[i], hi[i])
+        ax.set_ylim(lo[j], hi[j])
         ax.set_aspect("equal")
         ax.set_xlabel("xyz"[i] + " [mm]")
         ax.set_ylabel("xyz"[j] + " [mm]")

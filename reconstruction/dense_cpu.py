@@ -226,16 +226,44 @@ def _normals(points: np.ndarray, towards: np.ndarray) -> np.ndarray:
     return n
 
 
-def _scene_bounds(reconstruction) -> tuple[np.ndarray, np.ndarray]:
-    """Box around the sparse points (0.5-99.5th percentiles, widened by 15 %): the scene's extent."""
+def scene_box(reconstruction) -> tuple[np.ndarray, np.ndarray]:
+    """Box around the sparse points (0.5-99.5th percentiles, widened by 15 %): the whole scene."""
     xyz = np.array([p.xyz for p in reconstruction.points3D.values()])
     lo, hi = np.percentile(xyz, [0.5, 99.5], axis=0)
     pad = 0.15 * (hi - lo)
     return lo - pad, hi + pad
 
 
-def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions) -> DenseCloud:
-    """Dense cloud of a pycolmap model in the world frame (mm) from its working images."""
+def arm_box(reconstruction, board_half_mm: tuple[float, float]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Region of interest of a board-aligned model: what stands on the board.
+
+    Sparse points above the board (z > BOARD_BAND_MM) and over it (|x|, |y| within ROI_BOARD_FACTOR
+    times the board's half size) give the box (robust percentiles, padded by ROI_PAD_MM); it reaches
+    down to z = -ROI_BELOW_MM so the board right around the arm stays in the cloud.  None when too
+    few points stand on the board.
+    """
+    xyz = np.array([p.xyz for p in reconstruction.points3D.values()])
+    hx, hy = (tol.ROI_BOARD_FACTOR * h for h in board_half_mm)
+    sel = (xyz[:, 2] > tol.BOARD_BAND_MM) & (np.abs(xyz[:, 0]) <= hx) & (np.abs(xyz[:, 1]) <= hy)
+    if sel.sum() < tol.ROI_MIN_POINTS:
+        return None
+    lo, hi = np.percentile(xyz[sel], [0.5, 99.5], axis=0)
+    lo, hi = lo - tol.ROI_PAD_MM, hi + tol.ROI_PAD_MM
+    lo[2] = -tol.ROI_BELOW_MM
+    return lo, hi
+
+
+def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
+def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions,
+              box: tuple[np.ndarray, np.ndarray] | None = None) -> DenseCloud:
+    """Dense cloud of a pycolmap model in the world frame (mm) from its working images.
+
+    box: (lo (3,), hi (3,)) region of interest in world mm (see arm_box); None: the whole scene.
+    Stereo runs only where the box projects and over the depths of the sparse points inside it.
+    """
     import cv2
 
     if options.num_threads > 0:
@@ -246,10 +274,13 @@ def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions) -> Dens
     partners = select_partners(views, shared, angle, options.partners)
     neighbours = consistency_neighbours(shared, tol.CONSISTENCY_VIEWS)
     grey, colour = _load_views(views, image_dir)
-    track_sets = {}
+    lo, hi = box if box is not None else scene_box(reconstruction)
+    corners = _box_corners(lo, hi) if box is not None else None
+    track_sets: dict[int, set] = {}
     for pid, p in reconstruction.points3D.items():
-        for e in p.track.elements:
-            track_sets.setdefault(e.image_id, set()).add(pid)
+        if np.all((p.xyz >= lo) & (p.xyz <= hi)):
+            for e in p.track.elements:
+                track_sets.setdefault(e.image_id, set()).add(pid)
     log.info("dense (cpu): %d views, %d stereo pairs, setup %.1fs", len(views), sum(map(len, partners)),
              time.perf_counter() - t0)
     depths: list[np.ndarray] = []
@@ -260,7 +291,7 @@ def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions) -> Dens
         for j in partners[i]:
             common = track_sets.get(ref.image_id, set()) & track_sets.get(views[j].image_id, set())
             pts = np.array([reconstruction.point3D(pid).xyz for pid in common]).reshape(-1, 3)
-            pair = rectify_pair(ref, views[j], pts, max_side_px=int(1.5 * max(ref.size)))
+            pair = rectify_pair(ref, views[j], pts, int(1.5 * max(ref.size)), corners)
             if pair is None:
                 continue
             maps.append(pair_depth(ref, views[j], grey[i], grey[j], pair, options.block_size))
@@ -271,7 +302,6 @@ def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions) -> Dens
             last = now
             log.info("dense (cpu) depth maps: %d/%d views (%.1fs)", i + 1, len(views), now - t1)
     t_depth = time.perf_counter() - t1
-    lo, hi = _scene_bounds(reconstruction)
     pts_all, col_all, dir_all = [], [], []
     t2 = time.perf_counter()
     for i, view in enumerate(views):

@@ -9,6 +9,7 @@ read before any change and scaled with the image.
 
 from __future__ import annotations
 
+import re
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ log = get_logger("reconstruction.photos")
 _EXIF_IFD = 0x8769
 _TAG_FOCAL_35MM = 41989      # FocalLengthIn35mmFilm
 _TAG_ORIENTATION = 274
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9._-]+$")
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,20 @@ def _exif_focal_35mm(img) -> float | None:
     return value if value and np.isfinite(value) and value > 0 else None
 
 
+def _working_names(photos: list[Path]) -> dict[Path, str]:
+    """Stems for the working images: the photo's own stem when it is plain ASCII without spaces
+    (COLMAP's pair lists split on spaces) and unique ignoring case, else an indexed, cleaned one."""
+    stems = {}
+    seen: set[str] = set()
+    for k, p in enumerate(photos):
+        stem = p.stem
+        if not _SAFE_NAME.match(stem) or stem.lower() in seen:
+            stem = f"{k:04d}_" + re.sub(r"[^A-Za-z0-9._-]", "_", stem)[:60]
+        seen.add(stem.lower())
+        stems[p] = stem
+    return stems
+
+
 def prepare_images(photos: list[Path], out_dir: Path, max_image_size_px: int,
                    focal_length_px: float | None = None) -> list[WorkingImage]:
     """Validate and convert photos into ``out_dir``; unreadable ones are skipped with a warning naming them.
@@ -79,6 +95,7 @@ def prepare_images(photos: list[Path], out_dir: Path, max_image_size_px: int,
     out_dir.mkdir(parents=True, exist_ok=True)
     images: list[WorkingImage] = []
     bad: list[str] = []
+    names = _working_names(photos)
     for path in photos:
         try:
             with Image.open(path) as img:
@@ -95,10 +112,10 @@ def prepare_images(photos: list[Path], out_dir: Path, max_image_size_px: int,
                 unchanged = scale == 1.0 and oriented is img and img.mode == "RGB" and \
                     img.format in ("JPEG", "PNG")
                 if unchanged:
-                    name = path.name
+                    name = names[path] + path.suffix.lower()
                     shutil.copyfile(path, out_dir / name)
                 else:
-                    name = path.name + ".png"
+                    name = names[path] + ".png"
                     rgb = oriented.convert("RGB")
                     if scale != 1.0:
                         rgb = rgb.resize((w, h), Image.Resampling.LANCZOS)

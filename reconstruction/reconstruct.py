@@ -90,7 +90,7 @@ def _reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, boa
                                    detections)
         transform_model(rec, alignment.world_from_sfm)
     with stopwatch(timings, "dense"):
-        dense = _dense(rec, image_dir, work, options)
+        dense = _dense(rec, image_dir, work, options, (board.width_mm / 2, board.height_mm / 2))
     if len(dense.points_mm) == 0:
         raise InputError(f"input.photos: {photos_dir}: the dense reconstruction produced no points; expected "
                          "sharp, overlapping photos of a textured arm")
@@ -102,13 +102,14 @@ def _reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, boa
                        "width": cam.width, "height": cam.height, "params": list(map(float, cam.params))}
             for cid, cam in rec.cameras.items()}
     registered = {rec.image(i).name for i in rec.reg_image_ids()}
+    source_of = {im.name: Path(im.source).name for im in images}
     return {
         "source": {"kind": "photos", "path": str(photos_dir), "photos_total": len(photos),
                    "photos_usable": len(images),
                    "skipped": sorted({p.name for p in photos} - {Path(im.source).name for im in images}),
                    "focal_prior": sorted({im.focal_source for im in images})},
         "sfm": {"images_total": sfm.n_images, "images_registered": sfm.n_registered,
-                "unregistered": sorted({im.name for im in images} - registered),
+                "unregistered": sorted(source_of[n] for n in set(source_of) - registered),
                 "points3d": sfm.n_points3d, "mean_reprojection_error_px": sfm.mean_reprojection_error_px,
                 "matcher": sfm.timings_s.get("matcher"), "cameras": cams},
         "board": {"spec": board.to_dict(), **alignment.report()},
@@ -118,8 +119,8 @@ def _reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, boa
     }
 
 
-def _dense(rec, image_dir: Path, work: Path, options: ReconstructionOptions):
-    from reconstruction.dense_cpu import DenseCpuOptions, dense_cpu
+def _dense(rec, image_dir: Path, work: Path, options: ReconstructionOptions, board_half_mm: tuple[float, float]):
+    from reconstruction.dense_cpu import DenseCpuOptions, arm_box, dense_cpu
     from reconstruction.dense_cuda import cuda_available, dense_cuda
 
     use_cuda = options.dense == "cuda" or (options.dense == "auto" and cuda_available())
@@ -128,8 +129,11 @@ def _dense(rec, image_dir: Path, work: Path, options: ReconstructionOptions):
                          "expected auto or cpu on this machine")
     if use_cuda:
         return dense_cuda(rec, image_dir, work / "dense", options.dense_max_image_size_px, options.num_threads)
+    box = arm_box(rec, board_half_mm)
+    if box is None:
+        log.warning("few sparse points stand on the board: dense stereo over the whole scene")
     return dense_cpu(rec, image_dir, DenseCpuOptions(max_image_size_px=options.dense_max_image_size_px,
-                                                     num_threads=options.num_threads))
+                                                     num_threads=options.num_threads), box)
 
 
 def _reconstruct_scan(scan: Path, stage: Path, inputs: InputOptions, options: ReconstructionOptions) -> dict:

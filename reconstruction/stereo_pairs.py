@@ -183,11 +183,14 @@ def _border_points(size: tuple[int, int], n: int = 16) -> np.ndarray:
                       np.c_[np.full(n, -0.5), ys], np.c_[np.full(n, w - 0.5), ys]])
 
 
-def rectify_pair(ref: View, src: View, points_world: np.ndarray, max_side_px: int) -> RectifiedPair | None:
+def rectify_pair(ref: View, src: View, points_world: np.ndarray, max_side_px: int,
+                 roi_corners: np.ndarray | None = None) -> RectifiedPair | None:
     """Rectified geometry for ref/src, the disparity range from sparse points seen by both.
 
-    points_world: (P, 3) sparse points shared by the two views (mm).  Returns None when the
-    geometry is degenerate (no points in front of both cameras).
+    points_world: (P, 3) sparse points shared by the two views (mm), already limited to the region
+    of interest.  roi_corners: optional (8, 3) corners of the region of interest (world mm): the
+    rectified images then cover only its projection, which is what makes SGBM affordable.
+    Returns None when the geometry is degenerate (no points in front, no overlap).
     """
     import cv2
 
@@ -221,6 +224,14 @@ def rectify_pair(ref: View, src: View, points_world: np.ndarray, max_side_px: in
     y_lo = max(b_ref[:, 1].min(), b_src[:, 1].min())
     y_hi = min(b_ref[:, 1].max(), b_src[:, 1].max())
     x_lo, x_hi = b_ref[:, 0].min(), b_ref[:, 0].max()
+    if roi_corners is not None:
+        c = (np.asarray(roi_corners, float) - c1) @ rect_from_world.T          # rectified camera frame
+        if (c[:, 2] <= 1e-6).any():
+            pass                                                                 # camera inside the box: no crop
+        else:
+            uv = c[:, :2] / c[:, 2:3] * f
+            x_lo, x_hi = max(x_lo, uv[:, 0].min()), min(x_hi, uv[:, 0].max())
+            y_lo, y_hi = max(y_lo, uv[:, 1].min()), min(y_hi, uv[:, 1].max())
     if y_hi - y_lo < 32 or x_hi - x_lo < 32:
         return None
     scale = min(1.0, max_side_px / max(x_hi - x_lo, y_hi - y_lo))  # oblique pairs must not blow up

@@ -46,7 +46,9 @@ EXPECTED = {
 }
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--disable-dev-shm-usage", "--hide-scrollbars", "--mute-audio"]
+                  "--disable-dev-shm-usage", "--hide-scrollbars", "--mute-audio",
+                  # offline: a self-contained report needs no network
+                  "--host-resolver-rules=MAP * ~NOTFOUND"]
 
 # Injected into a copy of report.html.  While the page is parsed it puts every image result
 # into hidden <img> elements (so the window's load event waits until the browser has decoded
@@ -131,6 +133,7 @@ def _env() -> dict:
     env = env_with_venv()
     # the stage packages from this checkout, whatever the working directory
     env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.pop("DISPLAY", None)                    # render off screen, as on a server
     return env
 
 
@@ -154,8 +157,9 @@ def _fast_config(workdir: Path) -> Path:
 
 
 def _complete(workdir: Path, config: Path) -> bool:
-    proc = _snakemake("-n", "--cores", "1", "--configfile", str(config), "--directory", str(workdir),
-                      cwd=workdir, check=False)
+    """Every output of the run exists and is newer than its inputs (changed code or params are fine here)."""
+    proc = _snakemake("-n", "--cores", "1", "--rerun-triggers", "mtime", "--configfile", str(config),
+                      "--directory", str(workdir), cwd=workdir, check=False)
     return proc.returncode == 0 and "Nothing to be done" in proc.stdout + proc.stderr
 
 
