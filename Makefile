@@ -33,5 +33,16 @@ lint: setup
 dag: setup
 	$(SNAKEMAKE) -n --configfile $(CONFIG)
 
+# The HTML report of a case (self-contained): runs what is missing, then writes results/{case}/report.html.
+report: setup
+	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG)
+	@case=$$($(VENV)/bin/python -c 'import sys, yaml; print(yaml.safe_load(open(sys.argv[1]))["case"])' $(CONFIG)) && \
+	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG) --report results/$$case/report.html && \
+	echo "report: results/$$case/report.html"
+
+# The config's ChArUco board as a 1:1 SVG to print (check the 100 mm bar).
+board: setup
+	$(VENV)/bin/orthosis board --config $(CONFIG) --out board.svg
+
 clean:
 	rm -rf results logs .snakemake

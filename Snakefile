@@ -27,6 +27,9 @@ except InputError as exc:
     sys.stderr.write(f"error: {exc}\n")
     sys.exit(2)
 
+report: "report/workflow.rst"
+
+
 CASE = config["case"]
 FINAL_OUTPUTS = []
 
@@ -37,6 +40,7 @@ include: "pipeline/rules/ellipses.smk"
 include: "pipeline/rules/design.smk"
 include: "pipeline/rules/sweep.smk"
 include: "pipeline/rules/fabrication.smk"
+include: "pipeline/rules/report.smk"
 
 
 rule all:

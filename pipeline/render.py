@@ -112,6 +112,14 @@ def _bounds(*arrays: np.ndarray) -> tuple[float, ...]:
     return (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
 
 
+def _robust_box(points: np.ndarray, share: float = 0.002) -> np.ndarray:
+    """Two corners of the box holding all but ``share`` of the points per axis (stray points do
+    not pull the camera away); a few points may fall outside the frame."""
+    if len(points) < 100:
+        return np.asarray(points)
+    return np.percentile(points, [100 * share / 2, 100 * (1 - share / 2)], axis=0)
+
+
 def _cloud(points: np.ndarray):
     import pyvista as pv
 
@@ -191,7 +199,7 @@ def render_cloud_png(points_mm: np.ndarray, colors: np.ndarray | None, out_png: 
     pts, cols = subsample(points_mm, colors, max_points)
     if len(pts) == 0:
         raise ValueError("render_cloud_png: no points")
-    bounds = _bounds(pts, *(polylines or ()))
+    bounds = _bounds(_robust_box(pts), *(polylines or ()))
     p = plotter(window_px, shape=(1, len(views)))
     for k, view in enumerate(views):
         p.subplot(0, k)
@@ -216,7 +224,7 @@ def render_mesh_on_cloud_png(vertices: np.ndarray, faces: np.ndarray, points: np
     pts, cols = subsample(points, point_colors, max_points)
     mesh = _mesh(vertices, faces)
     edges = mesh.extract_all_edges()
-    bounds = _bounds(np.asarray(vertices).reshape(-1, 3), pts)
+    bounds = _bounds(np.asarray(vertices).reshape(-1, 3), _robust_box(pts) if len(pts) else None)
     p = plotter(window_px, shape=(1, len(views)))
     for k, view in enumerate(views):
         p.subplot(0, k)

@@ -125,7 +125,8 @@ def reconstruction_rows(rep: dict) -> tuple[list[tuple], list[bool | None]]:
         fail.append(bad)
 
     src = rep.get("source", {})
-    add("source", src.get("kind"), "photos" if src.get("kind") == "photos" else f"scan: {src.get('source', src.get('path', ''))}")
+    add("source", src.get("kind"), src.get("path", "") if src.get("kind") == "photos"
+        else f"scan: {src.get('source', src.get('path', ''))}")
     if src.get("kind") == "photos":
         add("photos usable / total", f"{src.get('photos_usable')} / {src.get('photos_total')}",
             ("skipped: " + ", ".join(src["skipped"])) if src.get("skipped") else "")
@@ -158,9 +159,12 @@ def reconstruction_rows(rep: dict) -> tuple[list[tuple], list[bool | None]]:
             if k not in ("kind", "path", "source"):
                 add(f"scan {k}", v)
     add("points in points.ply", rep.get("points"))
-    for k, v in (rep.get("timings_s") or {}).items():
-        if isinstance(v, (int, float)):
-            add(f"time {k.removesuffix('_s')} (s)", float(v))
+    wall = {k.removesuffix("_s"): float(v) for k, v in (rep.get("timings_s") or {}).items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and not k.endswith("_cpu_s")}
+    if wall:
+        total = wall.pop("total", None)
+        add("time (s)", ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in wall.items())
+            + (f"; total {total:.1f}" if total is not None else ""), "wall clock; CPU times in report.json")
     return rows, fail
 
 

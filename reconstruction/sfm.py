@@ -173,15 +173,19 @@ def match_features(database: Path, work_dir: Path, names: list[str], options: Re
 
 def incremental_mapping(database: Path, image_dir: Path, out_dir: Path, n_images: int,
                         options: ReconstructionOptions):
-    """pycolmap incremental mapping; returns the model with the most registered images (or None)."""
+    """pycolmap incremental mapping, single-threaded and seeded (deterministic); returns the model
+    with the most registered images (or None)."""
     import pycolmap
 
     popts = pycolmap.IncrementalPipelineOptions()
     popts.random_seed = options.seed
     popts.mapper.random_seed = options.seed
     popts.triangulation.random_seed = options.seed
-    popts.num_threads = options.num_threads
-    popts.mapper.num_threads = options.num_threads
+    # One thread: multi-threaded bundle adjustment (Ceres) sums residuals in a varying order, and the
+    # last-bit differences grow into different models from run to run (measured: 1e-15 mm after 20
+    # images, 0.05 % point-count changes downstream after 40).  Mapping is the cheapest SfM step.
+    popts.num_threads = 1
+    popts.mapper.num_threads = 1
     popts.extract_colors = True
     start = time.perf_counter()
     state = {"n": 0, "last": start}

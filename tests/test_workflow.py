@@ -46,12 +46,18 @@ def test_dry_run_shows_the_dag():
     assert "all" in proc.stdout + proc.stderr
 
 
+# The environment is the pinned .venv (make setup), not per-rule conda
+# environments or containers, so that one lint does not apply here.
+NOT_APPLICABLE_LINTS = ("Specify a conda environment or container for each rule.",)
+
+
 def test_lint_reports_nothing_serious():
-    proc = _snakemake("--lint", "json", check=False)
-    report = json.loads(proc.stdout or "{}")
-    problems = [f"{r['rule']}: {lint['title']}" for r in report.get("rules", []) for lint in r.get("lints", [])]
-    problems += [lint["title"] for lint in report.get("snakefiles", {}).get("lints", [])] if isinstance(report.get("snakefiles"), dict) else []
-    assert problems == []
+    proc = _snakemake("--lint", check=False)
+    text = proc.stdout + proc.stderr
+    titles = [line.strip()[2:].rstrip(":") for line in text.splitlines() if line.strip().startswith("* ")]
+    assert titles, "snakemake --lint printed no lints at all: did its output format change?"
+    serious = [t for t in titles if not t.startswith(NOT_APPLICABLE_LINTS)]
+    assert serious == [], text[-3000:]
 
 
 @pytest.fixture(scope="module")

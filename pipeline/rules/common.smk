@@ -4,7 +4,7 @@
 import os
 import sys
 
-os.environ["PATH"] = os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
+shell.prefix(f'export PATH="{os.path.dirname(sys.executable)}:$PATH"; ')
 
 
 def section_json(*keys):
@@ -13,3 +13,9 @@ def section_json(*keys):
     for key in keys:
         node = node[key]
     return json.dumps(node, sort_keys=True, separators=(",", ":"))
+
+
+def reconstruction_source(wildcards):
+    """The photos folder or the scan file the reconstruction reads."""
+    inp = config["input"]
+    return inp["scan"] if inp.get("scan") else inp["photos"]

@@ -32,7 +32,7 @@ rule fabricate:
         # render.png is a declared output, so it is always drawn here
         options=json.dumps({**config["fabrication"], "render": True}, sort_keys=True),
         crop=json.dumps(config["crop"], sort_keys=True),
-        out_dir=FAB_DIR,
+        out_dir=lambda wildcards, output: os.path.dirname(output.threemf),
     threads: 1
     resources:
         mem_mb=4000,

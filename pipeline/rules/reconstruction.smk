@@ -1,11 +1,7 @@
-# Reconstruction: photos (or a scan) -> metric, board-aligned cloud -> cleaned, cropped arm.
-# CASE, config, json and FINAL_OUTPUTS come from the Snakefile; section_json from common.smk.
-
-
-def reconstruction_source(wildcards):
-    """The photos folder or the scan file the reconstruction reads."""
-    inp = config["input"]
-    return inp["scan"] if inp.get("scan") else inp["photos"]
+# Phase 1 (§3.1) input: photos (or a scan) -> metric, board-aligned cloud -> cleaned, cropped arm.
+# CASE, config and FINAL_OUTPUTS come from the Snakefile, section_json from common.smk.  The
+# params carry whole config sections, so changing any of their keys reruns the rule.  Captions
+# are resolved relative to this file, hence ../../report/.
 
 
 rule reconstruct:
@@ -18,8 +14,8 @@ rule reconstruct:
     params:
         input=section_json("input"),
         board=section_json("board"),
-        options=json.dumps(config.get("reconstruction", {}), sort_keys=True, separators=(",", ":")),
-        out=f"results/{CASE}/reconstruction",
+        options=section_json("reconstruction"),
+        out=lambda wildcards, output: os.path.dirname(output.points),
     threads: workflow.cores
     resources:
         mem_mb=8000,
@@ -42,7 +38,7 @@ rule crop:
             category="Reconstruction",
         ),
     params:
-        crop=json.dumps(config.get("crop", {}), sort_keys=True, separators=(",", ":")),
+        crop=section_json("crop"),
     threads: 1
     resources:
         mem_mb=4000,
@@ -58,4 +54,5 @@ FINAL_OUTPUTS += [
     f"results/{CASE}/reconstruction/points.ply",
     f"results/{CASE}/reconstruction/report.json",
     f"results/{CASE}/cropped.ply",
+    f"results/{CASE}/figures/crop.png",
 ]
