@@ -29,18 +29,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from reconstruction.accuracy import surface_distance_mm  # noqa: E402
+
 TARGETS = {"total_s": 180.0, "points_30_200": 20_000, "median_mm": 0.5, "p95_mm": 2.0, "scale_error_pct": 0.3}
-
-
-def surface_distance_mm(points_mm: np.ndarray, mesh_path: Path) -> np.ndarray:
-    """(N,) unsigned distance of points to the ground-truth mesh (mm)."""
-    import open3d as o3d
-
-    mesh = o3d.io.read_triangle_mesh(str(mesh_path))
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
-    q = o3d.core.Tensor(np.asarray(points_mm, np.float32))
-    return scene.compute_distance(q).numpy().astype(np.float64)
 
 
 def camera_errors(sparse_dir: Path, ground_truth: dict) -> dict:

@@ -8,9 +8,12 @@ Target: the full sweep of the bundled case in <= 10 minutes on this 2-core
 machine; the paper needed a cluster (36,876 x 34.87 s = 357 CPU-hours).  The
 sample is every k-th design of the canonical grid, so every ζ, n and w is
 represented in proportion.  The projection uses CPU time per design (robust
-on a shared machine) divided by the cores; wall time is printed too.  The
-ellipses are results/<case>/ellipses.json when it exists, else the demo
-forearm (design.ellipse_set.demo_forearm, 45 ellipses every 5 mm).
+on a shared machine) divided by the cores; wall time is printed too.  Each design
+gets everything a shard computes (optimisation, geometry and, when it passes
+the filter, surface metrics).  The ellipses and cloud are results/<case>/
+ellipses.json and cropped.ply when they exist, else the demo forearm
+(design.ellipse_set.demo_forearm, 45 ellipses every 5 mm) and its cloud
+(tests/slurm/synthetic_case.py).
 """
 
 from __future__ import annotations
@@ -37,23 +40,30 @@ PAPER_DESIGNS = 36876
 TARGET_S = 600.0
 
 
-def _ellipses(path: str | None):
+def _case(path: str | None):
+    """(ellipses, cloud (N, 3) mm, description)."""
     from design.ellipse_set import EllipseSet, demo_forearm
 
-    if path and Path(path).is_file():
-        return EllipseSet.from_json(path), path
-    return demo_forearm(), "demo_forearm (design.ellipse_set)"
+    if path and Path(path).is_file() and (Path(path).parent / "cropped.ply").is_file():
+        from pipeline.io import read_points_ply
+
+        return EllipseSet.from_json(path), read_points_ply(Path(path).parent / "cropped.ply")["points"], path
+    sys.path.insert(0, str(REPO / "tests" / "slurm"))
+    from synthetic_case import demo_cloud
+
+    return demo_forearm(), demo_cloud(), "demo_forearm (design.ellipse_set) and its cloud"
 
 
 def _worker(args):
-    ellipses_records, opts_dict, shard, shards = args
+    ellipses_records, cloud, opts_dict, shard, shards = args
     from design.ellipse_set import EllipseSet
     from design.sweep import limit_blas_threads, run_shard
     from design.sweep_grid import SweepOptions
 
     limit_blas_threads(1)
     t0, c0 = time.perf_counter(), time.process_time()
-    df = run_shard(EllipseSet.from_records(ellipses_records), SweepOptions.from_dict(opts_dict), shard, shards)
+    df = run_shard(EllipseSet.from_records(ellipses_records), SweepOptions.from_dict(opts_dict), shard, shards,
+                   cloud_mm=cloud)
     return df, time.perf_counter() - t0, time.process_time() - c0
 
 
@@ -72,16 +82,20 @@ def main(argv=None) -> int:
 
     limit_blas_threads(1)
     opts = SweepOptions.from_dict(json.loads(a.options))
-    ellipses, source = _ellipses(a.ellipses)
+    from design.select import SurfaceProbe
+
+    ellipses, cloud, source = _case(a.ellipses)
+    probe = SurfaceProbe(cloud, opts.surface_max_points)
     grid = SweepGrid(ellipses.heights_mm, opts)
-    print(f"ellipses: {source} ({len(ellipses)}: {ellipses.describe_heights()})")
+    print(f"case: {source} ({len(ellipses)} ellipses, {ellipses.describe_heights()}; "
+          f"{len(cloud)} cloud points, {len(probe.points)} after the 3 mm grid)")
     print(f"grid: {grid.n_designs} designs, subsets per zeta {grid.counts()['subsets_per_zeta']}")
     import pandas as pd
 
     if a.full:
         from multiprocessing import get_context
 
-        jobs = [(ellipses.to_records(), opts.to_dict(), i, a.cores) for i in range(a.cores)]
+        jobs = [(ellipses.to_records(), cloud, opts.to_dict(), i, a.cores) for i in range(a.cores)]
         t0 = time.perf_counter()
         with get_context("fork").Pool(a.cores) as pool:
             parts = pool.map(_worker, jobs)
@@ -89,16 +103,19 @@ def main(argv=None) -> int:
         df = pd.concat([x[0] for x in parts], ignore_index=True).sort_values("design_id")
         cpu = sum(x[2] for x in parts)
         n = len(df)
-        print(f"\nfull sweep: {n} designs on {a.cores} processes in {wall:.1f} s wall "
-              f"({wall / 60:.1f} min; CPU {cpu:.0f} s, {1e3 * cpu / n:.1f} ms a design, {n / wall:.1f} designs/s)")
-        projected = wall
+        cpu_mean = cpu / n
+        projected = cpu / a.cores
+        print(f"\nfull sweep: {n} designs on {a.cores} processes in {wall:.1f} s wall ({wall / 60:.1f} min, "
+              f"{n / wall:.1f} designs/s); CPU {cpu:.0f} s, {1e3 * cpu_mean:.1f} ms a design")
+        print(f"projection for {a.cores} idle cores (CPU / cores): {projected:.0f} s ({projected / 60:.1f} min); "
+              f"the wall time above includes whatever else this machine was running")
     else:
         ids = np.unique(np.linspace(0, grid.n_designs - 1, min(a.sample, grid.n_designs)).round().astype(np.int64))
         rows, cpu_each, wall_each = [], [], []
         t_all = time.perf_counter()
         for k in ids:
             t0, c0 = time.perf_counter(), time.process_time()
-            rows.append(evaluate_design(ellipses, grid.design(int(k)), opts))
+            rows.append(evaluate_design(ellipses, grid.design(int(k)), opts, probe))
             cpu_each.append(time.process_time() - c0)
             wall_each.append(time.perf_counter() - t0)
         wall = time.perf_counter() - t_all
@@ -119,9 +136,10 @@ def main(argv=None) -> int:
           f"{int((df['error'].fillna('') != '').sum())}; mean evaluations {df['n_evaluations'].mean():.1f}")
     paper_h = PAPER_DESIGNS * PAPER_MEAN_S / 3600
     verdict = "meets" if projected <= TARGET_S else "misses"
+    ours_h = cpu_mean * grid.n_designs / 3600
     print(f"target: full sweep <= {TARGET_S / 60:.0f} min on {a.cores} cores -> {verdict} it "
-          f"({projected / 60:.1f} min); paper: {paper_h:.0f} CPU-hours on a cluster "
-          f"({paper_h * 3600 / max(projected * a.cores, 1e-9):.0f}x our CPU time)")
+          f"({projected / 60:.1f} min); CPU for the grid {ours_h:.2f} h vs the paper's {paper_h:.0f} CPU-hours "
+          f"({paper_h / max(ours_h, 1e-12):.0f}x less)")
     if a.out:
         write_table(df, a.out)
     return 0

@@ -15,7 +15,7 @@ geometry (every design, from its vertices; :func:`geometry_metrics`)
     concave_share      share of zig-zag (mountain) folds bent the wrong way, i.e. locally concave
     max_concave_deg    the largest such wrong-way bend, deg (info)
     spacing_cv         coefficient of variation of the gaps of S
-surface (filtered designs that can still win, against the cropped cloud; :class:`SurfaceProbe`)
+surface (designs passing the filter, against the cropped cloud; :class:`SurfaceProbe`)
     surface_distance_mm   mean distance of arm points to the folded surface, mm
     protrusion_share      share of arm points outside the closed folded shell
     protrusion_max_mm     deepest protrusion, mm (info)
@@ -27,12 +27,12 @@ ties broken by design id: deterministic for identical inputs.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from design.sweep_grid import CONCAVE_TOL_DEG, SCORE_DECIMALS, SURFACE_BAND_MM, SweepOptions
+from design.sweep_grid import CONCAVE_TOL_DEG, SCORE_DECIMALS, SURFACE_BAND_MM, SURFACE_VOXEL_MM, SweepOptions
 
 ORIENTATION_FLATTENING = 0.10   # 1 - b/a above which an ellipse's orientation is trusted fully;
                                 # a near-circle's theta is fitting noise, not arm rotation
@@ -133,7 +133,7 @@ def _concavity(P: np.ndarray) -> tuple[float, float]:
 
 # -- surface approximation -------------------------------------------------------
 def band_sections(vertices_mm: np.ndarray, z_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cross-sections of the folded tube at heights z: (p, 2n, 2) polygons (xy mm) and band index (p,).
+    """Cross-sections of the folded tube at heights z: x and y (p, 2n) of one polygon per point, mm.
 
     Between rings c and c+1 every plane z = const cuts the band's 2n zig-zag edges,
     P_{c,i}P_{c+1,i} and P_{c,i+1}P_{c+1,i} in turn (faces A_{c,i} then B_{c,i}), so
@@ -142,35 +142,42 @@ def band_sections(vertices_mm: np.ndarray, z_mm: np.ndarray) -> tuple[np.ndarray
     P = np.asarray(vertices_mm, dtype=np.float64)
     zr = P[:, :, 2].mean(axis=1)                                   # (ζ,)
     c = np.clip(np.searchsorted(zr, z_mm, side="right") - 1, 0, len(zr) - 2)   # (p,)
-    start = np.stack([P[:-1], np.roll(P[:-1], -1, axis=1)], axis=2).reshape(len(zr) - 1, -1, 3)   # (ζ-1, 2n, 3)
-    end = np.repeat(P[1:], 2, axis=1)                               # P_{c+1,i} for both edges of i
-    t = ((z_mm - zr[c]) / (zr[c + 1] - zr[c]))[:, None, None]      # (p,1,1)
-    return (start[c, :, :2] + t * (end[c, :, :2] - start[c, :, :2])), c
+    t = ((z_mm - zr[c]) / (zr[c + 1] - zr[c]))[:, None]            # (p,1)
+    out = []
+    for k in (0, 1):
+        lo = np.stack([P[:-1, :, k], np.roll(P[:-1, :, k], -1, axis=1)], axis=2).reshape(len(zr) - 1, -1)
+        hi = np.repeat(P[1:, :, k], 2, axis=1)                     # P_{c+1,i} for both edges of i
+        out.append(lo[c] + t * (hi[c] - lo[c]))
+    return out[0], out[1]
 
 
-def section_distance(points_xy: np.ndarray, poly_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def section_distance(px: np.ndarray, py: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance (p,) mm of each point to its polygon's boundary and whether it is inside (p,) bool.
 
-    points_xy (p, 2); poly_xy (p, k, 2), one polygon per point; even-odd rule.
+    px, py (p,) the points; xs, ys (p, k) one polygon per point; even-odd rule.
+    Components kept apart: (p, k) arrays are several times faster than (p, k, 2).
     """
-    q = points_xy[:, None, :]
-    a, b = poly_xy, np.roll(poly_xy, -1, axis=1)
-    ab = b - a
-    L2 = (ab * ab).sum(-1)
-    u = np.clip(((q - a) * ab).sum(-1) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
-    d = np.sqrt((((a + u[..., None] * ab) - q) ** 2).sum(-1)).min(axis=1)
-    ya, yb, y = a[..., 1], b[..., 1], q[..., 1]
-    crosses = (ya > y) != (yb > y)                                  # half-open: zero-length edges never cross
-    x_at = a[..., 0] + (y - ya) / np.where(crosses, yb - ya, 1.0) * ab[..., 0]
-    inside = (crosses & (x_at > q[..., 0])).sum(axis=1) % 2 == 1
+    qx, qy = px[:, None], py[:, None]
+    bx, by = np.roll(xs, -1, axis=1), np.roll(ys, -1, axis=1)
+    ex, ey = bx - xs, by - ys
+    wx, wy = qx - xs, qy - ys
+    L2 = ex * ex + ey * ey
+    u = np.clip((wx * ex + wy * ey) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    dx, dy = wx - u * ex, wy - u * ey
+    d = np.sqrt((dx * dx + dy * dy).min(axis=1))
+    crosses = (ys > qy) != (by > qy)                                # half-open: zero-length edges never cross
+    x_at = xs + (qy - ys) / np.where(crosses, ey, 1.0) * ex
+    inside = np.count_nonzero(crosses & (x_at > qx), axis=1) % 2 == 1
     return d, inside
 
 
 class SurfaceProbe:
     """Compares folded surfaces with the arm cloud.
 
-    points_mm: (N, 3) cropped arm cloud, world mm.  At most ``max_points`` of them
-    are used, taken at an even stride over a fixed (z, x, y) order (deterministic).
+    points_mm: (N, 3) cropped arm cloud, world mm.  The cloud is averaged on a
+    ``voxel_mm`` grid (one point per occupied voxel: the metrics become means over
+    the arm's surface), and at most ``max_points`` of those are kept, at an even
+    stride over a fixed (z, x, y) order.  Deterministic.
     A point is compared with the tube's cross-section in its own plane z (the
     paper's slices, Eq. 2): distance to the section's boundary and inside/outside.
     Inside/outside is exact; the in-plane distance is an upper bound of the 3D
@@ -180,8 +187,15 @@ class SurfaceProbe:
     single-threaded.
     """
 
-    def __init__(self, points_mm: np.ndarray, max_points: int = 8000, threads: int = 1):
+    def __init__(self, points_mm: np.ndarray, max_points: int = 6000, threads: int = 1,
+                 voxel_mm: float = SURFACE_VOXEL_MM):
         pts = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
+        if voxel_mm > 0 and len(pts):
+            # mean point per occupied voxel, voxels in lexicographic (z, y, x) key order
+            keys = np.floor(pts / voxel_mm).astype(np.int64)
+            _, inv, cnt = np.unique(keys[:, ::-1], axis=0, return_inverse=True, return_counts=True)
+            inv = inv.ravel()
+            pts = np.stack([np.bincount(inv, pts[:, k]) for k in range(3)], axis=1) / cnt[:, None]
         order = np.lexsort((pts[:, 1], pts[:, 0], pts[:, 2]))
         if len(order) > max_points:
             order = order[np.linspace(0, len(order) - 1, max_points).round().astype(np.int64)]
@@ -205,8 +219,8 @@ class SurfaceProbe:
         """surface_distance_mm, protrusion_share, protrusion_max_mm, surface_points of one design (ζ, n, 3)."""
         P = np.asarray(vertices_mm, dtype=np.float64)
         sel = self._between(P)
-        poly, _ = band_sections(P, sel[:, 2])
-        dist, inside = section_distance(sel[:, :2], poly)
+        xs, ys = band_sections(P, sel[:, 2])
+        dist, inside = section_distance(sel[:, 0], sel[:, 1], xs, ys)
         return self._summary(dist, ~inside)
 
     def metrics_raycast(self, vertices_mm: np.ndarray) -> dict[str, float]:
@@ -258,69 +272,36 @@ def filter_counts(df: pd.DataFrame, mask: np.ndarray, cuts) -> dict[str, Any]:
 class Scorer:
     """score = sum_m weight_m * metric_m / scale_m over the filtered candidates (lower is better).
 
-    Geometry and paper metrics are known for every candidate; the surface metrics
-    cost a ray cast each, so they are computed lazily (``surface(row) -> dict``)
-    and cached.  Because surface terms are >= 0, the other terms are a lower bound
-    of the score: :meth:`top` visits candidates by that bound and stops once the
-    bound exceeds the k-th best full score (exact branch and bound), so only the
-    designs that can still reach the top are ray cast.
+    cand: the filtered rows of the sweep table, with every metric of the score as a
+    column.  A metric with no values at all (e.g. no cloud) is dropped and named; a
+    value missing for some rows counts as the worst value present, so a design
+    cannot win by lacking a measurement.
     """
 
-    def __init__(self, cand: pd.DataFrame, opts: SweepOptions, surface: Callable[[pd.Series], dict] | None):
-        self.cand, self.surface = cand, surface
+    def __init__(self, cand: pd.DataFrame, opts: SweepOptions):
         self.ids = cand["design_id"].to_numpy(dtype=np.int64)
-        self.cache: dict[int, dict] = {}
         self.dropped = [m for m, s in opts.score.items() if s["weight"] > 0 and (
-            (m in SURFACE_METRICS and surface is None) or (m not in SURFACE_METRICS and m not in cand))]
+            m not in cand or pd.to_numeric(cand[m], errors="coerce").isna().all())]
         self.spec = {m: s for m, s in opts.score.items() if s["weight"] > 0 and m not in self.dropped}
-        self.geom_cols = [m for m in self.spec if m not in SURFACE_METRICS]
-        self.surf_cols = [m for m in self.spec if m in SURFACE_METRICS]
-        vals = {}
-        for m in self.geom_cols:
+        self.values = {}
+        for m in self.spec:
             col = pd.to_numeric(cand[m], errors="coerce")
-            vals[m] = col.fillna(col.max()).fillna(0.0).to_numpy(dtype=np.float64)   # missing counts as the worst
-        self.geom_vals = vals
+            self.values[m] = col.fillna(col.max()).to_numpy(dtype=np.float64)
 
-    def _weights(self, perturb: tuple[str, float] | None) -> dict[str, float]:
-        w = {m: s["weight"] / s["scale"] for m, s in self.spec.items()}
+    def terms(self, perturb: tuple[str, float] | None = None) -> dict[str, np.ndarray]:
+        """Weighted terms (rows,) per metric, optionally with one weight scaled."""
+        out = {m: s["weight"] / s["scale"] * self.values[m] for m, s in self.spec.items()}
         if perturb is not None:
-            w[perturb[0]] *= perturb[1]
-        return w
-
-    def lower_bound(self, w: dict[str, float]) -> np.ndarray:
-        lb = np.zeros(len(self.cand))
-        for m in self.geom_cols:
-            lb += w[m] * self.geom_vals[m]
-        return lb
-
-    def surface_metrics(self, pos: int) -> dict:
-        if pos not in self.cache:
-            self.cache[pos] = self.surface(self.cand.iloc[pos]) if self.surface is not None else {}
-        return self.cache[pos]
-
-    def terms(self, pos: int, perturb: tuple[str, float] | None = None) -> dict[str, float]:
-        """Weighted terms of one candidate (ray casts it if needed)."""
-        w = self._weights(perturb)
-        out = {m: w[m] * float(self.geom_vals[m][pos]) for m in self.geom_cols}
-        if self.surf_cols:
-            sm = self.surface_metrics(pos)
-            # no cloud points between the end rings: cannot be checked, cannot win
-            out.update({m: w[m] * (float(sm[m]) if math.isfinite(sm[m]) else math.inf) for m in self.surf_cols})
+            out[perturb[0]] = out[perturb[0]] * perturb[1]
         return out
 
-    def top(self, k: int, perturb: tuple[str, float] | None = None) -> list[tuple[float, int, int]]:
-        """The k best candidates as (score, design_id, position), best first; exact."""
-        w = self._weights(perturb)
-        lb = np.round(self.lower_bound(w), SCORE_DECIMALS)
-        best: list[tuple[float, int, int]] = []
-        for pos in rank(lb, self.ids):
-            if len(best) >= k and lb[pos] > best[-1][0] + 10.0 ** -SCORE_DECIMALS:
-                break             # every later candidate scores at least lb > the k-th best (a rounding step spare)
-            score = round(sum(self.terms(int(pos), perturb).values()), SCORE_DECIMALS)
-            best.append((score, int(self.ids[pos]), int(pos)))
-            best.sort()
-            del best[k:]
-        return best
+    def score(self, perturb: tuple[str, float] | None = None) -> np.ndarray:
+        """(rows,) scores rounded to SCORE_DECIMALS."""
+        t = self.terms(perturb)
+        total = np.zeros(len(self.ids))
+        for m in self.spec:                                     # fixed order: reproducible sums
+            total += t[m]
+        return np.round(total, SCORE_DECIMALS)
 
 
 def rank(score: np.ndarray, design_id: np.ndarray) -> np.ndarray:
@@ -333,7 +314,7 @@ def _stability(scorer: Scorer, winner_id: int) -> dict[str, Any]:
     kept, total, changes = 0, 0, []
     for metric in scorer.spec:
         for factor in (0.5, 2.0):
-            first = scorer.top(1, (metric, factor))[0][1]
+            first = int(scorer.ids[rank(scorer.score((metric, factor)), scorer.ids)[0]])
             total += 1
             kept += first == winner_id
             if first != winner_id:
@@ -341,14 +322,11 @@ def _stability(scorer: Scorer, winner_id: int) -> dict[str, Any]:
     return {"perturbations": total, "winner_kept": kept, "changes": changes}
 
 
-def _design_record(row: pd.Series, surface: dict, terms: dict | None, score: float | None,
-                   rank_no: int | None) -> dict[str, Any]:
+def _design_record(row: pd.Series, terms: dict | None, score: float | None, rank_no: int | None) -> dict[str, Any]:
     metrics = {}
     for c in RECORD_METRICS:
-        v = surface.get(c, row.get(c, np.nan))
-        if isinstance(v, (bool, np.bool_)):
-            metrics[c] = bool(v)
-        elif pd.isna(v):
+        v = row.get(c, np.nan)
+        if pd.isna(v):
             metrics[c] = None
         elif c in ("n_evaluations", "surface_points"):
             metrics[c] = int(v)
@@ -410,23 +388,19 @@ def explain(winner: dict, runners: list[dict], counts: dict, opts: SweepOptions,
     return " ".join(parts)
 
 
-def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
-           surface: Callable[[pd.Series], dict] | None = None) -> tuple[dict[str, Any], pd.DataFrame]:
+def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict) -> tuple[dict[str, Any], pd.DataFrame]:
     """Filter, score and pick; returns (selected.json dict, df with the selection columns).
 
-    df: one row per evaluated design (paper and geometry metrics).  surface(row)
-    -> the SURFACE_METRICS of a row (None: not scored).  Added columns:
-    passes_filter; score_lower_bound (filtered rows: the non-surface terms);
-    score (rows whose surface metrics were needed); rank (1.. for the winner and
-    runners-up); the surface metrics where computed.
+    df: one row per evaluated design (paper, geometry and, for the filtered rows,
+    surface metrics).  Added columns: passes_filter; score and rank (1 = best) for
+    the filtered rows, empty elsewhere.
     """
     df = df.copy()
     mask = filter_mask(df, opts)
     df["passes_filter"] = mask
     counts = filter_counts(df, mask, opts.cuts)
     counts["grid"] = grid_counts
-    for c in SURFACE_METRICS + ("score_lower_bound", "score"):
-        df[c] = np.nan
+    df["score"] = np.nan
     df["rank"] = pd.array([pd.NA] * len(df), dtype="Int64")
     out: dict[str, Any] = {"winner": None, "runners_up": [], "explanation": "", "counts": counts,
                            "filter": {"max_mean_length_violation_mm": opts.max_mean_length_violation_mm,
@@ -440,20 +414,17 @@ def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
                               f"{opts.max_mean_length_violation_mm:g} mm, mean developability violation <= "
                               f"{opts.max_mean_developability_violation_deg:g}°); nothing selected.")
         return out, df
-    scorer = Scorer(cand, opts, surface)
-    top = scorer.top(1 + opts.runners_up)
-    stability = _stability(scorer, top[0][1])
-    df.loc[cand.index, "score_lower_bound"] = np.round(scorer.lower_bound(scorer._weights(None)), SCORE_DECIMALS)
-    for pos, sm in scorer.cache.items():
-        idx = cand.index[pos]
-        for c, v in sm.items():
-            df.at[idx, c] = v
-        df.at[idx, "score"] = round(sum(scorer.terms(pos).values()), SCORE_DECIMALS)
-    recs = []
-    for k, (score, _, pos) in enumerate(top):
-        df.at[cand.index[pos], "rank"] = k + 1
-        recs.append(_design_record(cand.iloc[pos], scorer.surface_metrics(pos), scorer.terms(pos), score, k + 1))
-    counts["surface_evaluated"] = len(scorer.cache)
+    scorer = Scorer(cand, opts)
+    score = scorer.score()
+    order = rank(score, scorer.ids)
+    ranks = np.empty(len(cand), dtype=np.int64)
+    ranks[order] = np.arange(1, len(cand) + 1)
+    df.loc[cand.index, "score"] = score
+    df.loc[cand.index, "rank"] = ranks
+    terms = scorer.terms()
+    recs = [_design_record(cand.iloc[p], {m: t[p] for m, t in terms.items()}, score[p], k + 1)
+            for k, p in enumerate(order[: 1 + opts.runners_up])]
+    stability = _stability(scorer, recs[0]["design_id"])
     out.update(winner=recs[0], runners_up=recs[1:], stability=stability, dropped_metrics=scorer.dropped,
                explanation=explain(recs[0], recs[1:], counts, opts, stability, scorer.dropped))
     return out, df

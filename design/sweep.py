@@ -1,15 +1,15 @@
 """Evaluate one shard of the design-space grid in one process (no per-design start-up).
 
 Every design is optimised with :func:`design.optimize.optimize_design` (the
-same call the design stage makes, so a winner re-optimised there is the same
-design) and described by the paper's metrics and the geometry metrics of
-:mod:`design.select`.  Vertices are kept only for designs that pass the filter:
-the gather needs them for the surface metrics and pictures, and 36,876 sets of
-vertices would make the table a hundred times larger.
+same call the design stage makes, so a winner rebuilt there is the same
+design) and described by the paper's metrics, the geometry metrics of
+:mod:`design.select` and, when it passes the filter and a cloud is given, the
+surface metrics (distance of the arm cloud to the folded surface, protruding
+points).  Doing the surface metrics here, in the parallel shards, keeps the
+gather light: with a strong optimiser nearly every design passes the filter.
 
-Shard CSV columns (one row per design, sorted by design_id): see SHARD_COLUMNS.
-heights_mm and vertices_mm are ';'-joined numbers (vertices: ζ*n*3 values,
-row-major (c, i, xyz), rounded to VERTEX_DECIMALS); error is empty on success.
+Shard CSV columns (one row per design, sorted by design_id): SHARD_COLUMNS.
+heights_mm is ';'-joined mm; error is empty on success.
 """
 
 from __future__ import annotations
@@ -21,18 +21,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from design.select import GEOMETRY_METRICS, geometry_metrics
+from design.select import GEOMETRY_METRICS, SURFACE_METRICS, SurfaceProbe, geometry_metrics
 from design.sweep_grid import DesignSpec, SweepGrid, SweepOptions
 from pipeline.log import get_logger, progress
 
 log = get_logger("sweep")
 
-VERTEX_DECIMALS = 6   # 1 nm: far below any metric's resolution, keeps the CSV compact
 PAPER_COLUMNS = ("mean_length_violation_mm", "max_length_violation_mm", "mean_developability_violation_deg",
                  "max_developability_violation_deg", "min_side_mm", "area_excess_mm2", "objective_mm4",
                  "objective", "converged", "n_evaluations", "runtime_s")
 SHARD_COLUMNS = (("design_id", "zeta", "heights_mm", "polygon_degree", "w_length", "w_developability")
-                 + PAPER_COLUMNS + ("passes_filter",) + GEOMETRY_METRICS + ("error", "vertices_mm"))
+                 + PAPER_COLUMNS + ("passes_filter",) + GEOMETRY_METRICS + SURFACE_METRICS + ("error",))
 
 
 def design_options(spec: DesignSpec, opts: SweepOptions):
@@ -59,12 +58,13 @@ def parse_numbers(text: str) -> np.ndarray:
     return np.array([float(x) for x in text.split(";")], dtype=np.float64)
 
 
-def evaluate_design(ellipses, spec: DesignSpec, opts: SweepOptions) -> dict:
+def evaluate_design(ellipses, spec: DesignSpec, opts: SweepOptions, probe: SurfaceProbe | None = None) -> dict:
     """One row of the shard table for grid point ``spec`` (never raises for a failed optimisation)."""
     from design.optimize import optimize_design
 
     row = {"design_id": spec.design_id, "zeta": spec.zeta, "heights_mm": format_numbers(spec.heights_mm),
            "polygon_degree": spec.polygon_degree, "w_length": spec.weights[0], "w_developability": spec.weights[1]}
+    row.update({c: math.nan for c in SURFACE_METRICS})
     t0 = time.perf_counter()
     rings = ellipses.take(list(spec.subset_idx))
     try:
@@ -72,7 +72,7 @@ def evaluate_design(ellipses, spec: DesignSpec, opts: SweepOptions) -> dict:
     except Exception as exc:  # noqa: BLE001 - one failed design must not lose the shard's other results
         log.warning("design %d (%s): %s: %s", spec.design_id, row["heights_mm"], type(exc).__name__, exc)
         row.update({c: math.nan for c in PAPER_COLUMNS + GEOMETRY_METRICS})
-        row.update(runtime_s=time.perf_counter() - t0, passes_filter=False, vertices_mm="",
+        row.update(runtime_s=time.perf_counter() - t0, passes_filter=False,
                    error=f"{type(exc).__name__}: {exc}".replace("\n", " "))
         return row
     m = res.metrics
@@ -81,20 +81,26 @@ def evaluate_design(ellipses, spec: DesignSpec, opts: SweepOptions) -> dict:
     row.update(geometry_metrics(res.vertices_mm, rings))
     passes = (m["mean_length_violation_mm"] <= opts.max_mean_length_violation_mm
               and m["mean_developability_violation_deg"] <= opts.max_mean_developability_violation_deg)
-    row.update(passes_filter=bool(passes), error="",
-               vertices_mm=format_numbers(res.vertices_mm, VERTEX_DECIMALS) if passes else "")
+    if passes and probe is not None:
+        row.update(probe.metrics(res.vertices_mm))
+    row.update(passes_filter=bool(passes), error="")
     return row
 
 
 def run_shard(ellipses, opts: SweepOptions, shard: int, shards: int | None = None,
-              ids: np.ndarray | None = None) -> pd.DataFrame:
-    """Evaluate shard ``shard`` of ``shards`` (or the given design ids) -> table (SHARD_COLUMNS)."""
+              cloud_mm: np.ndarray | None = None, ids: np.ndarray | None = None) -> pd.DataFrame:
+    """Evaluate shard ``shard`` of ``shards`` (or the given design ids) -> table (SHARD_COLUMNS).
+
+    cloud_mm: (N, 3) cropped arm cloud, mm, for the surface metrics (None: left empty).
+    """
     grid = SweepGrid(ellipses.heights_mm, opts)
     ids = grid.shard_ids(shard, shards) if ids is None else np.asarray(ids, dtype=np.int64)
-    log.info("shard %d/%d: %d of %d designs (grid of %d on %d ellipses)", shard, shards or opts.shards,
-             len(ids), grid.n_evaluated, grid.n_designs, len(ellipses))
+    probe = None if cloud_mm is None else SurfaceProbe(cloud_mm, opts.surface_max_points)
+    log.info("shard %d/%d: %d of %d designs (grid of %d on %d ellipses)%s", shard, shards or opts.shards,
+             len(ids), grid.n_evaluated, grid.n_designs, len(ellipses),
+             "" if probe is None else f", surface metrics on {len(probe.points)} cloud points")
     t0 = time.perf_counter()
-    rows = [evaluate_design(ellipses, grid.design(int(k)), opts)
+    rows = [evaluate_design(ellipses, grid.design(int(k)), opts, probe)
             for k in progress(ids, len(ids), f"shard {shard}", log, every_s=10.0)]
     df = pd.DataFrame(rows, columns=list(SHARD_COLUMNS))
     dt = time.perf_counter() - t0
@@ -120,9 +126,8 @@ def read_table(path: str | Path) -> pd.DataFrame:
     if not path.is_file():
         raise InputError(f"{path}: file not found; expected a sweep shard CSV")
     try:
-        df = pd.read_csv(path, dtype={"heights_mm": str, "vertices_mm": str, "error": str}, keep_default_na=False,
-                         na_values={c: ["", "nan", "NaN"] for c in SHARD_COLUMNS if c not in
-                                    ("heights_mm", "vertices_mm", "error")})
+        df = pd.read_csv(path, dtype={"heights_mm": str, "error": str}, keep_default_na=False,
+                         na_values={c: ["", "nan", "NaN"] for c in SHARD_COLUMNS if c not in ("heights_mm", "error")})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not a readable CSV ({exc})") from None
     missing = [c for c in SHARD_COLUMNS if c not in df.columns]

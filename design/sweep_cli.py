@@ -2,10 +2,11 @@
 
     orthosis sweep-shard --ellipses results/{case}/ellipses.json --shard 3 --shards 8 \
         --options '<json: config sweep section + design.tol_length_mm, tol_developability_deg>' \
-        --out results/{case}/sweep/shards/3.csv
+        [--cloud results/{case}/cropped.ply] --out results/{case}/sweep/shards/3.csv
 
 Shard i holds the designs k (canonical grid order) with k mod shards == i;
-all of them run in this one process.  The CSV is written atomically.
+all of them run in this one process.  With --cloud, the designs that pass
+the filter also get the surface metrics.  The CSV is written atomically.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shard", type=int, required=True, help="shard index, 0 <= shard < shards")
     parser.add_argument("--shards", type=int, default=None, help="number of shards (default: the options' shards)")
     parser.add_argument("--options", default="{}", help="JSON: sweep section plus tol_length_mm, tol_developability_deg")
+    parser.add_argument("--cloud", default=None, help="cropped arm cloud (PLY) for the surface metrics")
     parser.add_argument("--out", required=True, help="shard CSV to write")
 
 
@@ -46,5 +48,10 @@ def run(args: argparse.Namespace) -> None:
     opts = parse_options(args.options)
     shards = opts.shards if args.shards is None else args.shards
     ellipses = EllipseSet.from_json(args.ellipses)
-    df = run_shard(ellipses, opts, args.shard, shards)
+    cloud = None
+    if args.cloud:
+        from pipeline.io import read_points_ply
+
+        cloud = read_points_ply(args.cloud)["points"]
+    df = run_shard(ellipses, opts, args.shard, shards, cloud_mm=cloud)
     write_table(df, args.out)

@@ -127,7 +127,7 @@ def plot_top(records: list[dict], vertices: list[np.ndarray], cloud_mm: np.ndarr
             from design.select import band_sections, section_distance
 
             sel = pts[(pts[:, 2] > P[0, 0, 2]) & (pts[:, 2] < P[-1, 0, 2])]
-            _, inside = section_distance(sel[:, :2], band_sections(P, sel[:, 2])[0])
+            _, inside = section_distance(sel[:, 0], sel[:, 1], *band_sections(P, sel[:, 2]))
             ax.scatter(*sel[inside].T, s=0.3, color="0.35", alpha=0.5, rasterized=True)
             ax.scatter(*sel[~inside].T, s=1.5, color="crimson", alpha=0.9, rasterized=True)   # protruding
         lo, hi = V.min(axis=0), V.max(axis=0)

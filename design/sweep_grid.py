@@ -34,6 +34,9 @@ SCORE_DECIMALS = 9         # scores are rounded to this before ranking, so ties 
 CONCAVE_TOL_DEG = 1.0      # a mountain (zig-zag) fold bent the other way by more than this is concave
 SURFACE_BAND_MM = 0.0      # cloud points within [H_first + band, H_last - band] are compared
                            # with the folded surface (it has no caps beyond its end rings)
+SURFACE_VOXEL_MM = 3.0     # the cloud is averaged on this grid before the surface metrics, so
+                           # they are means over the arm's surface, not over where the
+                           # reconstruction happened to put many points
 
 
 def _score_defaults() -> dict[str, dict[str, float]]:
@@ -78,7 +81,7 @@ class SweepOptions:
     tol_developability_deg: float = 1.0
     score: dict[str, dict[str, float]] = field(default_factory=_score_defaults)
     runners_up: int = 4
-    surface_max_points: int = 8000
+    surface_max_points: int = 6000
     design: dict[str, Any] = field(default_factory=dict)   # extra DesignOptions keys (solver settings)
 
     def __post_init__(self):

@@ -64,7 +64,8 @@ class BoardAlignment:
                 "scale_mm_per_sfm_unit": self.world_from_sfm.scale, **self.details}
 
 
-def detect_corners(reconstruction, image_dir: Path, spec: BoardSpec, detections: dict | None = None) -> CornerObservations:
+def detect_corners(reconstruction, image_dir: Path, spec: BoardSpec,
+                   detections: dict | None = None) -> CornerObservations:
     """Board corners in every registered image of ``reconstruction`` (pycolmap.Reconstruction).
 
     detections: optional name -> BoardDetection found earlier (reconstruction.board_pairs) on the

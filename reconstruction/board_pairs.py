@@ -12,6 +12,7 @@ falls apart falls back to exhaustive matching.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +46,47 @@ def detect_board(image_dir: Path, images: list[WorkingImage], spec: BoardSpec) -
         det = detect_charuco(grey, spec)
         if len(det["corner_ids"]) >= tol.MIN_CHARUCO_CORNERS_PER_IMAGE:
             out[im.name] = BoardDetection(det["corner_ids"], det["corners_px"])
+    return out
+
+
+def focal_from_board(images: list[WorkingImage], detections: dict[str, BoardDetection],
+                     spec: BoardSpec) -> list[WorkingImage]:
+    """Replace guessed focal priors (no EXIF, no config) by a calibration on the board corners.
+
+    Per image size: cv2.calibrateCamera over the (up to 20) photos with the most corners, principal
+    point at the centre, square pixels, no distortion — only f is free.  A phone photo without EXIF
+    otherwise starts SfM from 1.2 x the longest side, which can be 30 % off.  Images whose prior came
+    from EXIF or the config keep it.
+    """
+    import cv2
+
+    world = chessboard_corners_in_world_mm(spec).astype(np.float32)
+    out = list(images)
+    sizes = {(im.width, im.height) for im in images if im.focal_source == "default"}
+    for w, h in sizes:
+        group = [k for k, im in enumerate(images) if (im.width, im.height) == (w, h) and im.focal_source == "default"]
+        usable = sorted((k for k in group if images[k].name in detections
+                         and len(detections[images[k].name].corner_ids) >= 6),
+                        key=lambda k: -len(detections[images[k].name].corner_ids))[:20]
+        if len(usable) < 3:
+            continue
+        obj = [world[detections[images[k].name].corner_ids] for k in usable]
+        img = [detections[images[k].name].corners_px.astype(np.float32) for k in usable]
+        f0 = images[usable[0]].focal_px
+        k0 = np.array([[f0, 0, w / 2 - 0.5], [0, f0, h / 2 - 0.5], [0, 0, 1]])
+        flags = (cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_PRINCIPAL_POINT | cv2.CALIB_FIX_ASPECT_RATIO
+                 | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3)
+        try:
+            rms, k, *_ = cv2.calibrateCamera(obj, img, (w, h), k0, np.zeros(5), flags=flags)
+        except cv2.error:
+            continue
+        f = float(k[0, 0])
+        if not (np.isfinite(f) and 0.3 * max(w, h) < f < 5 * max(w, h)) or rms > tol.MAX_CORNER_REPROJ_PX * 2:
+            continue
+        log.info("focal length from the board for %dx%d photos: %.1f px (was %.1f px, %d photos, %.2f px RMS)",
+                 w, h, f, f0, len(usable), rms)
+        for k in group:
+            out[k] = dataclasses.replace(images[k], focal_px=f, focal_source="board")
     return out
 
 

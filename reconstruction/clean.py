@@ -42,7 +42,11 @@ def fit_support_plane(points_mm: np.ndarray, seed: int = 0, iterations: int = 50
     pts = points_mm if len(points_mm) <= sample else points_mm[rng.choice(len(points_mm), sample, replace=False)]
     if len(pts) < 3:
         return None
-    tri = pts[rng.integers(0, len(pts), size=(iterations, 3))]                 # (I, 3, 3)
+    # hypotheses from the lowest points: the support is at the bottom, and a board that holds only
+    # a few % of a dense arm cloud would almost never be drawn three times from all points
+    n_low = min(len(pts), max(100, int(tol.PLANE_SAMPLE_LOW_REL * len(pts))))
+    low = pts[np.argpartition(pts[:, 2], n_low - 1)[:n_low]]
+    tri = low[rng.integers(0, len(low), size=(iterations, 3))]                 # (I, 3, 3)
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(normals, axis=1)
     ok = norm > 1e-9
@@ -67,7 +71,7 @@ def fit_support_plane(points_mm: np.ndarray, seed: int = 0, iterations: int = 50
         k = int(np.argmax(score))
         if score[k] > best_score:
             best_score, best = int(score[k]), start + k
-    if best is None or best_score < tol.PLANE_MIN_INLIER_REL * len(pts):
+    if best is None or best_score < max(tol.PLANE_MIN_INLIERS, tol.PLANE_MIN_INLIER_REL * len(pts)):
         return None
     n, d = normals[best], offsets[best]
     for _ in range(3):                                                        # least-squares refinement
@@ -77,7 +81,31 @@ def fit_support_plane(points_mm: np.ndarray, seed: int = 0, iterations: int = 50
         n = np.linalg.svd(q - c, full_matrices=False)[2][2]
         n = n if n[2] > 0 else -n
         d = -float(n @ c)
+    if not _wider_than_what_stands_on_it(points_mm, n, d):
+        return None
     return np.concatenate([n, [d]])
+
+
+def _wider_than_what_stands_on_it(points_mm: np.ndarray, n: np.ndarray, d: float) -> bool:
+    """A board or table reaches beyond the arm standing on it; a plane through the arm's own bottom
+    (the rim of a scan cut open, a slanted section) only touches a ring of the arm.  True when the
+    in-plane bounding box of the inliers is PLANE_MIN_SPREAD times the area of the slab above
+    (PLANE_MARGIN_MM to PLANE_MARGIN_MM + 20 mm)."""
+    height = points_mm @ n + d
+    u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    uv = np.stack([points_mm @ u, points_mm @ v], 1)
+    on = np.abs(height) <= tol.PLANE_DISTANCE_MM
+    above = (height > tol.PLANE_MARGIN_MM) & (height <= tol.PLANE_MARGIN_MM + 20.0)
+    if above.sum() < 10:
+        return True                      # nothing stands on it close by: nothing to compare with
+
+    def area(mask):
+        lo, hi = np.percentile(uv[mask], [1, 99], axis=0)
+        return float(np.prod(np.maximum(hi - lo, 1e-6)))
+
+    return area(on) >= tol.PLANE_MIN_SPREAD * area(above)
 
 
 def remove_statistical_outliers(points_mm: np.ndarray) -> np.ndarray:

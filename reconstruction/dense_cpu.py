@@ -263,6 +263,8 @@ def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions,
 
     box: (lo (3,), hi (3,)) region of interest in world mm (see arm_box); None: the whole scene.
     Stereo runs only where the box projects and over the depths of the sparse points inside it.
+    The model must be in the board's world frame: z <= BOARD_BAND_MM is taken as board/table and
+    kept sparser (BOARD_SAMPLE_FACTOR, BOARD_VOXEL_MM).
     """
     import cv2
 
@@ -317,6 +319,10 @@ def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions,
     colors = np.vstack(col_all) if col_all else np.zeros((0, 3))
     towards = np.vstack(dir_all) if dir_all else np.zeros((0, 3))
     n_raw = len(points)
+    if n_raw == 0:
+        log.warning("dense (cpu): no depth was confirmed by other views")
+        empty = np.zeros((0, 3))
+        return DenseCloud(empty, np.zeros((0, 3), np.uint8), empty, {"method": "cpu-sgbm", "points": 0})
     voxel = np.where(points[:, 2] > tol.BOARD_BAND_MM, tol.FUSION_VOXEL_MM, tol.BOARD_VOXEL_MM)
     points, colors, towards, _ = _voxel_merge(points, colors, towards, voxel)
     normals = _normals(points, towards) if len(points) >= 16 else np.zeros_like(points)

@@ -39,8 +39,11 @@ def _watch(folder: Path, total: int, stop: threading.Event, start: float) -> Non
 
 
 def dense_cuda(reconstruction, image_dir: Path, work_dir: Path, max_image_size_px: int = 1024,
-               num_threads: int = -1) -> DenseCloud:
-    """Undistort, PatchMatch (photometric + geometric), fuse -> DenseCloud in world mm."""
+               num_threads: int = -1, box: tuple[np.ndarray, np.ndarray] | None = None) -> DenseCloud:
+    """Undistort, PatchMatch (photometric + geometric), fuse -> DenseCloud in world mm.
+
+    box: optional (lo (3,), hi (3,)) region of interest in world mm; fusion keeps only points in it.
+    """
     import open3d as o3d
     import pycolmap
 
@@ -74,6 +77,8 @@ def dense_cuda(reconstruction, image_dir: Path, work_dir: Path, max_image_size_p
     fo = pycolmap.StereoFusionOptions()
     fo.max_image_size = max_image_size_px
     fo.num_threads = num_threads
+    if box is not None:
+        fo.bounding_box = (np.asarray(box[0], float).reshape(3, 1), np.asarray(box[1], float).reshape(3, 1))
     fused = mvs / "fused.ply"
     t2 = time.perf_counter()
     pycolmap.stereo_fusion(fused, mvs, workspace_format="COLMAP", pmvs_option_name="option-all",

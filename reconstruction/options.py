@@ -130,7 +130,8 @@ class CropOptions:
         for k, p in enumerate(raw):
             key = f"crop.planes[{k}]"
             if not isinstance(p, dict) or set(p) != {"name", "point_mm", "normal"}:
-                raise InputError(f"{key}: {p!r} is not accepted; expected {{name, point_mm: [x, y, z], normal: [x, y, z]}}")
+                raise InputError(f"{key}: {p!r} is not accepted; "
+                                 "expected {name, point_mm: [x, y, z], normal: [x, y, z]}")
             vec = {}
             for name in ("point_mm", "normal"):
                 v = np.asarray(p[name], dtype=object)

@@ -2,8 +2,9 @@
 
 Phone photos carry their orientation in EXIF and come at 12-50 MP; SfM, board
 detection and stereo all run on one set of *working images*: EXIF-rotated,
-longest side at most ``max_image_size_px``, written losslessly (PNG) unless a
-file needs no change (then it is copied byte for byte).  The focal prior is
+longest side at most ``max_image_size_px``, written as JPEG of quality 95 unless a
+file needs no change (then it is copied byte for byte).  They are kept next to
+the COLMAP model, whose cameras refer to them.  The focal prior is
 read before any change and scaled with the image.
 """
 
@@ -115,11 +116,16 @@ def prepare_images(photos: list[Path], out_dir: Path, max_image_size_px: int,
                     name = names[path] + path.suffix.lower()
                     shutil.copyfile(path, out_dir / name)
                 else:
-                    name = names[path] + ".png"
+                    name = names[path] + ".jpg"
+                    if oriented.mode in ("I;16", "I;16B", "I;16L", "I"):   # 16-bit PNG: keep the top 8 bits
+                        oriented = Image.fromarray((np.asarray(oriented, np.float64) / 256.0).clip(0, 255)
+                                                   .astype(np.uint8))
                     rgb = oriented.convert("RGB")
                     if scale != 1.0:
                         rgb = rgb.resize((w, h), Image.Resampling.LANCZOS)
-                    rgb.save(out_dir / name, format="PNG", compress_level=1)
+                    # JPEG at quality 95 without chroma subsampling: visually lossless for SIFT and
+                    # stereo, and small enough to keep next to the COLMAP model
+                    rgb.save(out_dir / name, format="JPEG", quality=95, subsampling=0)
         except Exception as exc:  # PIL raises OSError, SyntaxError, ValueError... for broken files
             bad.append(f"{path.name} ({str(exc).splitlines()[0][:60] if str(exc) else type(exc).__name__})")
             continue

@@ -5,6 +5,8 @@ Writes, into ``out_dir`` (results/{case}/reconstruction):
 * ``points.ply``  dense cloud, world mm, colours and normals (board/table still present);
 * ``sparse/``     the COLMAP model (cameras, images, points3D; binary) in world mm,
                   readable by COLMAP's GUI; an empty model for a scan;
+* ``images/``     the working images the model refers to (EXIF-rotated, at most
+                  input.max_image_size_px): ``colmap gui --import_path sparse --image_path images``;
 * ``report.json`` images registered/total, reprojection error, board residual, corners
                   and images used, dense statistics, timings.
 
@@ -15,6 +17,7 @@ only when complete, so a failed run leaves no partial outputs.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import shutil
 import time
@@ -63,16 +66,20 @@ def _reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, boa
     import pycolmap
 
     from reconstruction.board_alignment import align_to_board, board_text, transform_model
-    from reconstruction.board_pairs import board_poses, detect_board
+    from reconstruction.board_pairs import board_poses, detect_board, focal_from_board
+    from reconstruction.dense_cuda import cuda_available
     from reconstruction.photos import list_photos, prepare_images
     from reconstruction.sfm import run_sfm, stopwatch
 
+    if options.dense == "cuda" and not cuda_available():     # fail before minutes of SfM
+        raise InputError("reconstruction.dense: 'cuda' needs pycolmap built with CUDA (pip package pycolmap-cuda12); "
+                         "expected auto or cpu on this machine")
     timings: dict[str, float] = {}
     pycolmap.set_random_seed(options.seed)
     with stopwatch(timings, "photos"):
         photos = list_photos(photos_dir)
         work = stage / "work"
-        image_dir = work / "images"
+        image_dir = stage / "images"          # kept: the COLMAP model refers to these images
         images = prepare_images(photos, image_dir, inputs.max_image_size_px, inputs.focal_length_px)
     # the board first: photos that do not show it fail here, before minutes of SfM
     with stopwatch(timings, "board_detection"):
@@ -81,8 +88,9 @@ def _reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, boa
             raise InputError(f"board: only {len(detections)} of {len(images)} photos show the board; expected at "
                              f"least {options.min_board_images} (reconstruction.min_board_images) — check "
                              f"{board_text(board)} against the printed board")
+        images = focal_from_board(images, detections, board)
         poses = board_poses(images, detections, board)
-    sfm = run_sfm(image_dir, images, work, options, poses)
+    sfm = run_sfm(image_dir, images, work, options, poses, photos_dir)
     timings.update({k: v for k, v in sfm.timings_s.items() if k.endswith("_s")})
     rec = sfm.reconstruction
     with stopwatch(timings, "board_alignment"):
@@ -124,14 +132,11 @@ def _dense(rec, image_dir: Path, work: Path, options: ReconstructionOptions, boa
     from reconstruction.dense_cuda import cuda_available, dense_cuda
 
     use_cuda = options.dense == "cuda" or (options.dense == "auto" and cuda_available())
-    if use_cuda and not cuda_available():
-        raise InputError("reconstruction.dense: 'cuda' needs pycolmap built with CUDA (pip package pycolmap-cuda12); "
-                         "expected auto or cpu on this machine")
-    if use_cuda:
-        return dense_cuda(rec, image_dir, work / "dense", options.dense_max_image_size_px, options.num_threads)
     box = arm_box(rec, board_half_mm)
     if box is None:
         log.warning("few sparse points stand on the board: dense stereo over the whole scene")
+    if use_cuda:
+        return dense_cuda(rec, image_dir, work / "dense", options.dense_max_image_size_px, options.num_threads, box)
     return dense_cpu(rec, image_dir, DenseCpuOptions(max_image_size_px=options.dense_max_image_size_px,
                                                      num_threads=options.num_threads), box)
 
@@ -172,7 +177,7 @@ def run_reconstruction(source: str | Path, out_dir: str | Path, inputs: InputOpt
         shutil.rmtree(stage / "work", ignore_errors=True)
         report["timings_s"]["total_s"] = time.perf_counter() - t_start
         report["versions"] = _versions()
-        report["options"] = {"input": inputs.__dict__, "reconstruction": options.__dict__}
+        report["options"] = {"input": dataclasses.asdict(inputs), "reconstruction": dataclasses.asdict(options)}
         write_json(stage / "report.json", report)
     log.info("reconstruction written to %s: %d points (%.1fs)", out_dir, report["points"],
              report["timings_s"]["total_s"])

@@ -2,9 +2,11 @@
 
 hloc-style plain functions over paths.  Images are the working images of
 :mod:`reconstruction.photos`; photos of one size and focal prior share one
-camera (a phone), so its intrinsics are refined jointly.  Matching and
-extraction run in chunks so progress reaches the log; pycolmap's own glog
-output is kept to warnings.
+camera (a phone), so its intrinsics are refined jointly.  Pairs come from the
+board poses (reconstruction.board_pairs), or exhaustive / sequential by file
+order.  Matching and extraction run in chunks so progress reaches the log;
+pycolmap's own glog output is kept to warnings.  Deterministic: images enter the
+database in file order, RANSAC is seeded, the mapper runs on one thread.
 """
 
 from __future__ import annotations
@@ -87,22 +89,24 @@ def extract_features(database: Path, image_dir: Path, images: list[WorkingImage]
     for im in images:
         groups.setdefault((im.width, im.height, round(im.focal_px, 1)), []).append(im)
     done, total, start = 0, len(images), time.perf_counter()
+    database.parent.mkdir(parents=True, exist_ok=True)
+    pycolmap.Database.open(database).close()
     for (w, h, f), members in groups.items():
-        camera_id = -1
+        reader = pycolmap.ImageReaderOptions()
+        reader.camera_model = options.camera_model
+        reader.camera_params = _camera_params(options.camera_model, f, w, h)
+        # Register the images in file order first: the extractor's threads would otherwise hand out
+        # image ids in completion order, and the mapper's result depends (slightly) on the ids.
+        with _quiet_colmap():
+            pycolmap.import_images(database, image_dir, pycolmap.CameraMode.SINGLE, [m.name for m in members], reader)
+        with pycolmap.Database.open(database) as db:
+            reader.existing_camera_id = db.read_image_with_name(members[0].name).camera_id
         for k in range(0, len(members), chunk):
-            reader = pycolmap.ImageReaderOptions()
-            reader.camera_model = options.camera_model
-            reader.camera_params = _camera_params(options.camera_model, f, w, h)
-            if camera_id > 0:
-                reader.existing_camera_id = camera_id   # keep one camera for the whole group
             names = [m.name for m in members[k:k + chunk]]
             with _quiet_colmap():
                 pycolmap.extract_features(database, image_dir, image_names=names,
                                           camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader,
                                           extraction_options=ext, device=pycolmap.Device.cpu)
-            if camera_id < 0:
-                with pycolmap.Database.open(database) as db:
-                    camera_id = db.read_image_with_name(names[0]).camera_id
             done += len(names)
             log.info("features: %d/%d images (%.1fs)", done, total, time.perf_counter() - start)
 
@@ -212,11 +216,12 @@ def incremental_mapping(database: Path, image_dir: Path, out_dir: Path, n_images
 
 
 def run_sfm(image_dir: Path, images: list[WorkingImage], work_dir: Path, options: ReconstructionOptions,
-            board_poses: dict | None = None) -> SfmResult:
+            board_poses: dict | None = None, photos_dir: Path | None = None) -> SfmResult:
     """Photos -> sparse model.  Raises InputError when too few images register.
 
     image_dir: working images.  work_dir: scratch folder (database, mapper output).
     board_poses: optional name -> (centre, axis) guesses from the board, to choose the pairs.
+    photos_dir: the user's photo folder, named in error messages (default: image_dir).
     """
     work_dir.mkdir(parents=True, exist_ok=True)
     database = work_dir / "database.db"
@@ -230,9 +235,9 @@ def run_sfm(image_dir: Path, images: list[WorkingImage], work_dir: Path, options
     n_reg = rec.num_reg_images() if rec is not None else 0
     need = max(tol.MIN_REGISTERED_IMAGES, int(np.ceil(tol.MIN_REGISTERED_FRACTION * len(images))))
     if n_reg < need:
-        raise InputError(f"input.photos: {image_dir}: only {n_reg} of {len(images)} photos could be registered "
-                         f"by structure from motion; expected at least {need} (photos must overlap, be sharp "
-                         "and show the arm and board from around it)")
+        raise InputError(f"input.photos: {photos_dir or image_dir}: only {n_reg} of {len(images)} photos could be "
+                         f"registered by structure from motion; expected at least {need} (photos must overlap, be "
+                         "sharp and show the arm and board from around it)")
     err = float(rec.compute_mean_reprojection_error())
     log.info("sfm: %d/%d images registered (%s matching), %d points, mean reprojection error %.3f px",
              n_reg, len(images), matcher, rec.num_points3D(), err)

@@ -62,7 +62,10 @@ SCAN_MAX_SAMPLES = 400_000
 # --- cleaning -------------------------------------------------------------
 PLANE_DISTANCE_MM = 1.5            # RANSAC inlier distance of the board/table plane
 PLANE_MARGIN_MM = 4.0              # also remove points up to this height above the plane
-PLANE_MIN_INLIER_REL = 0.03        # a plane must hold this share of the points to count as the table
+PLANE_MIN_INLIER_REL = 0.01        # a plane must hold this share of the points to count as the table ...
+PLANE_MIN_INLIERS = 200            # ... and at least this many
+PLANE_SAMPLE_LOW_REL = 0.05        # RANSAC hypotheses come from the lowest 5 % of the points
+PLANE_MIN_SPREAD = 1.5             # the support's extent (area) vs. the arm's cross-section just above it
 PLANE_MAX_TILT_DEG = 20.0          # photos: the board plane must be near z = 0 ...
 PLANE_MAX_OFFSET_MM = 10.0         # ... within this height
 OUTLIER_NEIGHBOURS = 20            # statistical outlier removal

@@ -49,3 +49,19 @@ def test_board_guided_pairs_are_nearest_views_and_connected():
     del poses[names[5]]
     pairs = board_guided_pairs(names, poses, neighbours=4)
     assert sum(names[5] in p for p in pairs) == n - 1
+
+
+def test_matcher_choice_and_sequential_pairs():
+    from reconstruction.sfm import choose_pairs, image_pairs
+
+    names = [f"p{k:02d}.jpg" for k in range(30)]
+    poses = {nm: (-r.T @ t, r[2]) for nm, (r, t) in zip(names, ring_cameras(30))}
+    matcher, pairs = choose_pairs(names, "auto", poses)
+    assert matcher == "board" and len(pairs) < 30 * 29 / 2 / 2
+    assert choose_pairs(names, "auto", {})[0] == "exhaustive"              # no board poses
+    assert choose_pairs(names[:10], "auto", poses)[0] == "exhaustive"      # small set: all pairs are cheap
+    assert choose_pairs(names * 3, "auto", {})[0] == "sequential"          # > 60 photos without poses
+    assert len(image_pairs(names, "exhaustive")) == 435
+    seq = image_pairs(names, "sequential")
+    assert ("p00.jpg", "p29.jpg") in seq and ("p00.jpg", "p10.jpg") in seq  # wraps around; overlap 10
+    assert ("p00.jpg", "p16.jpg") in seq and ("p00.jpg", "p11.jpg") not in seq

@@ -46,11 +46,25 @@ def test_clean_removes_board_outliers_and_detached_clusters(tilt):
 
 
 def test_clean_without_a_table_keeps_the_arm():
+    """The open bottom rim of the arm is a ring, not a support: no plane, nothing cut off."""
     pts, labels = _scene()
     arm = pts[labels == 1]
     res = clean_cloud(arm)
-    assert res.plane is None or res.keep.mean() > 0.95
-    assert res.keep.mean() > 0.95
+    assert res.plane is None
+    assert res.keep.mean() > 0.97
+
+
+def test_clean_finds_a_small_board_strip_around_the_arm():
+    """Photos: only a sparse strip of board around the arm's foot (~2 % of the points)."""
+    pts, labels = _scene()
+    arm = pts[labels == 1]
+    gx, gy = np.meshgrid(np.arange(-60, 60, 2.0), np.arange(-50, 50, 2.0))
+    strip = np.c_[gx.ravel(), gy.ravel(), np.zeros(gx.size)]
+    strip = strip[(strip[:, 0] / 31) ** 2 + (strip[:, 1] / 26) ** 2 > 1]       # minus the arm's footprint
+    res = clean_cloud(np.vstack([strip, arm]))
+    assert len(strip) < 0.05 * len(arm)
+    assert res.plane is not None and abs(res.plane[3]) < 0.5
+    assert not res.keep[: len(strip)].any()
 
 
 def test_support_plane_ignores_a_vertical_wall():

@@ -116,7 +116,7 @@ def fake_sfm(monkeypatch, tmp_path):
 def test_fewer_than_three_images_see_the_board(fake_sfm, tmp_path):
     photos = fake_sfm(fake_sfm.BoardSpec("DICT_4X4_50", 7, 5, 40.0, 30.0))   # a different dictionary
     out = tmp_path / "res" / "reconstruction"
-    with pytest.raises(InputError, match=r"^board: only 0 of 8 (registered )?photos show the board; expected at least 3"):
+    with pytest.raises(InputError, match=r"^board: only 0 of 8 (registered )?photos show the board; expected at least"):
         _run(photos, out)
     _assert_no_outputs(out)
 
@@ -124,9 +124,8 @@ def test_fewer_than_three_images_see_the_board(fake_sfm, tmp_path):
 def test_board_of_another_size(fake_sfm, tmp_path):
     photos = fake_sfm(fake_sfm.BoardSpec("DICT_5X5_100", 9, 6, 40.0, 30.0))  # same markers, other layout
     out = tmp_path / "res" / "reconstruction"
-    with pytest.raises(InputError, match=r"^board: ") as err:
+    with pytest.raises(InputError, match=r"^board: .*DICT_5X5_100 7x5"):
         _run(photos, out)
-    print(err.value)
     _assert_no_outputs(out)
 
 

@@ -28,8 +28,8 @@ def swept(tmp_path_factory):
     shards = []
     for i in range(3):
         out = d / "shards" / f"{i}.csv"
-        assert main(["sweep-shard", "--ellipses", str(ellipses), "--shard", str(i), "--shards", "3",
-                     "--options", opts, "--out", str(out)]) == 0
+        assert main(["sweep-shard", "--ellipses", str(ellipses), "--cloud", str(cloud), "--shard", str(i),
+                     "--shards", "3", "--options", opts, "--out", str(out)]) == 0
         shards.append(out)
     figs = {k: d / f"{k}.png" for k in ("violations", "counts", "top")}
     gather = ["sweep-gather", "--shards-csv", *map(str, shards), "--ellipses", str(ellipses), "--cloud", str(cloud),
@@ -51,6 +51,8 @@ def test_gather_writes_table_selection_and_figures(swept):
                                  "protrusion_share", "mean_length_violation_mm", "mean_developability_violation_deg"}
     assert sel["counts"]["evaluated"] == 12 and sel["counts"]["grid"]["designs"] == 36876
     assert df.loc[df.design_id == w["design_id"], "rank"].item() == 1
+    assert w["metrics"]["surface_distance_mm"] > 0 and sel["dropped_metrics"] == []
+    assert df.loc[df.passes_filter, "surface_distance_mm"].notna().all()
     assert sel["explanation"].startswith(f"{sel['counts']['passed']} of 12")
     for f in swept["figs"].values():
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -58,8 +60,8 @@ def test_gather_writes_table_selection_and_figures(swept):
 
 def test_shards_and_selection_are_deterministic(swept, tmp_path):
     again = tmp_path / "0.csv"
-    assert main(["sweep-shard", "--ellipses", str(swept["ellipses"]), "--shard", "0", "--shards", "3",
-                 "--options", swept["opts"], "--out", str(again)]) == 0
+    assert main(["sweep-shard", "--ellipses", str(swept["ellipses"]), "--cloud", str(swept["cloud"]), "--shard", "0",
+                 "--shards", "3", "--options", swept["opts"], "--out", str(again)]) == 0
     a, b = (pd.read_csv(p).drop(columns="runtime_s") for p in (swept["shards"][0], again))
     pd.testing.assert_frame_equal(a, b)
     sel = tmp_path / "selected.json"

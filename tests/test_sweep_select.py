@@ -108,67 +108,61 @@ def test_surface_probe_inside_outside_and_against_raycasting():
 
 def table(n_rows=40, seed=0):
     rng = np.random.default_rng(seed)
-    df = pd.DataFrame({
+    return pd.DataFrame({
         "design_id": np.arange(n_rows), "zeta": rng.choice([5, 6, 7], n_rows),
         "heights_mm": "30.0;100.0;250.0", "polygon_degree": 5, "w_length": 10.0, "w_developability": 1.0,
         "mean_length_violation_mm": rng.uniform(0, 0.8, n_rows), "mean_developability_violation_deg": rng.uniform(0, 1.5, n_rows),
         "twist_deg": rng.uniform(0, 40, n_rows), "spike_excess": rng.uniform(0, 0.5, n_rows),
         "concave_share": rng.uniform(0, 0.1, n_rows), "spacing_cv": rng.uniform(0, 0.6, n_rows),
-        "error": "", "vertices_mm": ""})
-    surface = {k: {"surface_distance_mm": float(v), "protrusion_share": float(w)}
-               for k, v, w in zip(df.design_id, rng.uniform(1, 4, n_rows), rng.uniform(0, 0.1, n_rows))}
-    return df, surface
+        "surface_distance_mm": rng.uniform(1, 4, n_rows), "protrusion_share": rng.uniform(0, 0.1, n_rows),
+        "error": ""})
 
 
-def full_scores(df, surface, opts):
-    score = np.zeros(len(df))
-    for m, s in opts.score.items():
-        if s["weight"] > 0:
-            vals = df[m].to_numpy() if m in df else np.array([surface[k][m] for k in df.design_id])
-            score += s["weight"] * vals / s["scale"]
-    return score
-
-
-def test_select_equals_brute_force_and_is_deterministic():
-    df, surface = table()
+def test_select_ranks_by_the_documented_score_and_is_deterministic():
+    df = table()
     opts = SweepOptions(runners_up=3)
-    calls = []
-
-    def probe(row):
-        calls.append(int(row["design_id"]))
-        return surface[int(row["design_id"])]
-
-    sel, out = select(df, opts, {}, probe)
+    sel, out = select(df, opts, {})
     mask = (df.mean_length_violation_mm <= 0.5) & (df.mean_developability_violation_deg <= 1.0)
     cand = df[mask]
-    brute = full_scores(cand, surface, opts)
+    brute = sum(s["weight"] * cand[m].to_numpy() / s["scale"] for m, s in opts.score.items() if s["weight"] > 0)
     order = np.lexsort((cand.design_id.to_numpy(), np.round(brute, 9)))
     want = cand.design_id.to_numpy()[order[:4]].tolist()
-    got = [sel["winner"]["design_id"]] + [r["design_id"] for r in sel["runners_up"]]
-    assert got == want
+    assert [sel["winner"]["design_id"]] + [r["design_id"] for r in sel["runners_up"]] == want
     assert sel["winner"]["score"] == pytest.approx(brute[order[0]], abs=1e-8)
+    assert sum(sel["winner"]["score_terms"].values()) == pytest.approx(sel["winner"]["score"], abs=1e-6)
     assert sel["counts"]["passed"] == int(mask.sum())
-    assert len(set(calls)) < mask.sum()                    # branch and bound skipped some ray casts
-    assert out.loc[out.design_id == want[0], "rank"].item() == 1
+    assert out.loc[mask, "rank"].sort_values().tolist() == list(range(1, int(mask.sum()) + 1))
+    assert out.loc[~mask, "rank"].isna().all() and out.loc[out.design_id == want[0], "rank"].item() == 1
     assert "winner" in sel["explanation"] and "runner-up" in sel["explanation"]
-    sel2, _ = select(df.sample(frac=1, random_state=1), opts, {}, probe)   # row order does not matter
+    assert sel["stability"]["perturbations"] == 12
+    sel2, _ = select(df.sample(frac=1, random_state=1), opts, {})   # row order does not matter
     assert sel2["winner"] == sel["winner"] and sel2["runners_up"] == sel["runners_up"]
 
 
-def test_ties_go_to_the_lowest_design_id():
-    df, surface = table(6)
+def test_ties_go_to_the_lowest_design_id_and_missing_metrics_are_dropped():
+    df = table(6).drop(columns=["surface_distance_mm", "protrusion_share"])
     df[["mean_length_violation_mm", "mean_developability_violation_deg", "twist_deg", "spike_excess",
         "concave_share", "spacing_cv"]] = 0.1
     df["design_id"] = [9, 4, 7, 2, 8, 5]
-    sel, _ = select(df, SweepOptions(), {}, None)
+    sel, _ = select(df, SweepOptions(), {})
     assert sel["winner"]["design_id"] == 2
     assert [r["design_id"] for r in sel["runners_up"]] == [4, 5, 7, 8]
     assert set(sel["dropped_metrics"]) == {"surface_distance_mm", "protrusion_share"}
 
 
+def test_a_missing_value_counts_as_the_worst():
+    df = table(8)
+    df[["mean_length_violation_mm", "mean_developability_violation_deg"]] = 0.0
+    best = int(df.assign(s=df.twist_deg).s.idxmin())
+    df.loc[:, ["spike_excess", "concave_share", "spacing_cv", "surface_distance_mm", "protrusion_share"]] = 0.1
+    df.loc[best, "twist_deg"] = np.nan                       # the would-be winner lacks its twist
+    sel, _ = select(df, SweepOptions(), {})
+    assert sel["winner"]["design_id"] != best
+
+
 def test_nothing_passes_the_filter():
-    df, _ = table(5)
+    df = table(5)
     df["mean_developability_violation_deg"] = 5.0
-    sel, out = select(df, SweepOptions(), {}, None)
+    sel, out = select(df, SweepOptions(), {})
     assert sel["winner"] is None and sel["runners_up"] == []
     assert "No design" in sel["explanation"] and not out.passes_filter.any()

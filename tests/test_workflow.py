@@ -124,3 +124,18 @@ def test_e2e_rerun_is_a_no_op(e2e):
     workdir = e2e.parents[1]
     proc = _snakemake("-n", "--configfile", str(workdir / "ci.yaml"), "--directory", str(workdir))
     assert "Nothing to be done" in proc.stdout + proc.stderr
+
+
+@pytest.mark.slow
+def test_e2e_changing_one_value_reruns_only_what_depends_on_it(e2e):
+    workdir = e2e.parents[1]
+    cfg = yaml.safe_load((workdir / "ci.yaml").read_text())
+    cfg["fabrication"]["crease_width_mm"] = 2.5
+    changed = workdir / "ci_changed.yaml"
+    changed.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    proc = _snakemake("-n", "--configfile", str(changed), "--directory", str(workdir))
+    text = proc.stdout + proc.stderr
+    jobs = {line.split()[-1].rstrip(":") for line in text.splitlines()
+            if line.startswith(("rule ", "localrule "))}
+    assert "fabricate" in jobs
+    assert jobs <= {"fabricate", "report_fabrication", "all"}, jobs

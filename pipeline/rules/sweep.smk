@@ -22,8 +22,9 @@ SWEEP_OPTIONS = json.dumps(
     separators=(",", ":"),
 )
 # Runtime request per shard: the Table 1 grid of a 45-ellipse stack has 36,876
-# designs; 0.5 s a design is about twice what one core of this workstation
-# needs, so a cluster job is not killed at its limit.  Override per site with
+# designs; 0.5 s a design is several times what one core of this workstation
+# needs (about 0.06 s with the surface metrics), so a cluster job is not killed
+# at its limit.  Override per site with
 # --set-resources sweep_shard:runtime=...
 _SWEEP_DESIGNS = SWEEP.get("limit") or 36876
 _SWEEP_SHARD_MIN = 10 + int(_SWEEP_DESIGNS / SWEEP_SHARDS * 0.5 / 60)
@@ -36,6 +37,7 @@ wildcard_constraints:
 rule sweep_shard:
     input:
         ellipses=f"results/{CASE}/ellipses.json",
+        cloud=f"results/{CASE}/cropped.ply",
     output:
         f"{SWEEP_DIR}/shards/{{shard}}.csv",
     params:
@@ -51,8 +53,8 @@ rule sweep_shard:
     # OpenBLAS threads of parallel shards compete for the same cores
     shell:
         "OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1"
-        " orthosis sweep-shard --ellipses {input.ellipses} --shard {wildcards.shard} --shards {params.shards}"
-        " --options '{params.options}' --out {output} 2> {log}"
+        " orthosis sweep-shard --ellipses {input.ellipses} --cloud {input.cloud} --shard {wildcards.shard}"
+        " --shards {params.shards} --options '{params.options}' --out {output} 2> {log}"
 
 
 rule sweep_gather:
@@ -90,7 +92,7 @@ rule sweep_gather:
         "orthosis sweep-gather --shards-csv {input.shards} --ellipses {input.ellipses} --cloud {input.cloud}"
         " --options '{params.options}' --designs {output.designs} --selected {output.selected}"
         " --fig-violations {output.violations} --fig-counts {output.counts} --fig-top {output.top}"
-        " --threads {threads} 2> {log}"
+        " 2> {log}"
 
 
 FINAL_OUTPUTS.extend(

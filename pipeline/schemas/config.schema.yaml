@@ -217,8 +217,10 @@ properties:
       surface_max_points:
         type: integer
         minimum: 100
-        default: 8000
-        description: cloud points (an even subsample) compared with each folded surface
+        default: 6000
+        description: >
+          at most this many cloud points (after averaging on a 3 mm grid; an even subsample
+          beyond) are compared with each folded surface
   fabrication:
     type: object
     additionalProperties: false
