@@ -88,7 +88,7 @@ def main(argv=None) -> int:
     probe = SurfaceProbe(cloud, opts.surface_max_points)
     grid = SweepGrid(ellipses.heights_mm, opts)
     print(f"case: {source} ({len(ellipses)} ellipses, {ellipses.describe_heights()}; "
-          f"{len(cloud)} cloud points, {len(probe.points)} after the 3 mm grid)")
+          f"{len(cloud)} cloud points, {len(probe.points)} after the 4 mm grid)")
     print(f"grid: {grid.n_designs} designs, subsets per zeta {grid.counts()['subsets_per_zeta']}")
     import pandas as pd
 

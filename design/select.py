@@ -139,7 +139,7 @@ def band_sections(vertices_mm: np.ndarray, z_mm: np.ndarray) -> tuple[np.ndarray
     P_{c,i}P_{c+1,i} and P_{c,i+1}P_{c+1,i} in turn (faces A_{c,i} then B_{c,i}), so
     the section is the 2n-gon of those crossings.  Rings are planar (z = H_c).
     """
-    P = np.asarray(vertices_mm, dtype=np.float64)
+    P = np.asarray(vertices_mm)
     zr = P[:, :, 2].mean(axis=1)                                   # (ζ,)
     c = np.clip(np.searchsorted(zr, z_mm, side="right") - 1, 0, len(zr) - 2)   # (p,)
     t = ((z_mm - zr[c]) / (zr[c + 1] - zr[c]))[:, None]            # (p,1)
@@ -218,10 +218,11 @@ class SurfaceProbe:
     def metrics(self, vertices_mm: np.ndarray) -> dict[str, float]:
         """surface_distance_mm, protrusion_share, protrusion_max_mm, surface_points of one design (ζ, n, 3)."""
         P = np.asarray(vertices_mm, dtype=np.float64)
-        sel = self._between(P)
-        xs, ys = band_sections(P, sel[:, 2])
+        sel = self._between(P).astype(np.float32)
+        # float32 halves the cost; its ~1e-5 mm rounding is far below any metric's resolution
+        xs, ys = band_sections(P.astype(np.float32), sel[:, 2])
         dist, inside = section_distance(sel[:, 0], sel[:, 1], xs, ys)
-        return self._summary(dist, ~inside)
+        return self._summary(dist.astype(np.float64), ~inside)
 
     def metrics_raycast(self, vertices_mm: np.ndarray) -> dict[str, float]:
         """The same metrics from open3d ray casting: 3D distance to the tube, occupancy of the capped shell."""

@@ -34,9 +34,10 @@ SCORE_DECIMALS = 9         # scores are rounded to this before ranking, so ties 
 CONCAVE_TOL_DEG = 1.0      # a mountain (zig-zag) fold bent the other way by more than this is concave
 SURFACE_BAND_MM = 0.0      # cloud points within [H_first + band, H_last - band] are compared
                            # with the folded surface (it has no caps beyond its end rings)
-SURFACE_VOXEL_MM = 3.0     # the cloud is averaged on this grid before the surface metrics, so
+SURFACE_VOXEL_MM = 4.0     # the cloud is averaged on this grid before the surface metrics, so
                            # they are means over the arm's surface, not over where the
-                           # reconstruction happened to put many points
+                           # reconstruction happened to put many points (4 mm: finer than
+                           # the paper's 5 mm slices; 3 mm changes the mean distance by ~0.01 mm)
 
 
 def _score_defaults() -> dict[str, dict[str, float]]:

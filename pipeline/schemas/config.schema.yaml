@@ -219,22 +219,22 @@ properties:
         minimum: 100
         default: 6000
         description: >
-          at most this many cloud points (after averaging on a 3 mm grid; an even subsample
+          at most this many cloud points (after averaging on a 4 mm grid; an even subsample
           beyond) are compared with each folded surface
   fabrication:
     type: object
     additionalProperties: false
     default: {}
     properties:
-      crease_width_mm: {type: number, exclusiveMinimum: 0, default: 3}
-      thickness_mm: {type: number, exclusiveMinimum: 0, default: 3}
+      crease_width_mm: {type: number, exclusiveMinimum: 0, default: 3, description: width of the compliant strained-joint creases between panels (paper 3.3)}
+      thickness_mm: {type: number, exclusiveMinimum: 0, default: 3, description: sheet thickness, extruded towards the outer side of the arm}
       printer:
         type: object
         additionalProperties: false
         default: {}
         description: the multi-material PolyJet printer; the part is placed flat and centred on its tray
         properties:
-          name: {type: string, minLength: 1, default: Stratasys Objet500 Connex}
+          name: {type: string, minLength: 1, default: Stratasys Objet500 Connex, description: printer named in the 3MF metadata and the ticket}
           tray_mm:
             type: array
             items: {type: number, exclusiveMinimum: 0}
@@ -255,23 +255,23 @@ properties:
             default: {}
             description: the panels
             properties:
-              name: {type: string, pattern: "^[A-Za-z0-9_.+-]+$", default: VeroWhitePlus}
-              density_g_cm3: {type: number, exclusiveMinimum: 0, default: 1.175}
+              name: {type: string, pattern: "^[A-Za-z0-9_.+-]+$", default: VeroWhitePlus, description: rigid material name in the 3MF}
+              density_g_cm3: {type: number, exclusiveMinimum: 0, default: 1.175, description: estimate from the datasheet, for the mass on the ticket}
               display_color:
                 type: array
                 items: {type: integer, minimum: 0, maximum: 255}
                 minItems: 3
                 maxItems: 3
                 default: [240, 240, 235]
-              elongation_at_break_pct: {type: [number, "null"], exclusiveMinimum: 0, default: null}
+              elongation_at_break_pct: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: not used for the rigid panels (they do not bend)}
           compliant:
             type: object
             additionalProperties: false
             default: {}
             description: the crease network (strained joints)
             properties:
-              name: {type: string, pattern: "^[A-Za-z0-9_.+-]+$", default: Agilus30Black}
-              density_g_cm3: {type: number, exclusiveMinimum: 0, default: 1.145}
+              name: {type: string, pattern: "^[A-Za-z0-9_.+-]+$", default: Agilus30Black, description: compliant material name in the 3MF}
+              density_g_cm3: {type: number, exclusiveMinimum: 0, default: 1.145, description: estimate from the datasheet, for the mass on the ticket}
               display_color:
                 type: array
                 items: {type: integer, minimum: 0, maximum: 255}
@@ -292,10 +292,10 @@ properties:
           closes onto (aligned when folded); holes for Chicago screws, rivets, cable ties or a
           laced cord (default), slots for a hook-and-loop strap, or none
         properties:
-          kind: {enum: [holes, slots, none], default: holes}
-          hole_diameter_mm: {type: number, exclusiveMinimum: 0, default: 5}
+          kind: {enum: [holes, slots, none], default: holes, description: closure feature cut through the overlapping columns}
+          hole_diameter_mm: {type: number, exclusiveMinimum: 0, default: 5, description: closure hole diameter (fits a Chicago screw, rivet or cable tie)}
           slot_length_mm: {type: number, exclusiveMinimum: 0, default: 22, description: strap width + 2 mm}
-          slot_width_mm: {type: number, exclusiveMinimum: 0, default: 4}
+          slot_width_mm: {type: number, exclusiveMinimum: 0, default: 4, description: strap slot width}
           per_band: {type: integer, minimum: 1, maximum: 2, default: 1, description: feature pairs per band}
           margin_mm: {type: number, minimum: 0, default: 1.5, description: rigid material kept around a feature}
       thumb_hole:
@@ -304,10 +304,10 @@ properties:
         default: {}
         description: cut where the thumb crosses the folded orthosis (needs a crop plane named thumb)
         properties:
-          enabled: {type: boolean, default: true}
+          enabled: {type: boolean, default: true, description: cut the thumb hole whenever a thumb plane is configured}
           clearance_mm: {type: number, minimum: 0, default: 3, description: added to the fitted thumb radius}
           soft_rim: {type: boolean, default: true, description: line the hole with crease material}
-          min_points: {type: integer, minimum: 3, default: 50}
+          min_points: {type: integer, minimum: 3, default: 50, description: fewest thumb points beside the orthosis for a hole (fewer gives a warning and no hole)}
       fold_check:
         enum: [warn, error]
         default: warn
