@@ -18,8 +18,14 @@ $(STAMP): requirements.lock pyproject.toml scripts/setup.sh
 run: setup
 	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG) --printshellcmds
 
+# Includes the Slurm test (a real one-node cluster on localhost) when run as
+# root; ORTHOSIS_SLURM_TEST=0 leaves it out.
 test: setup
-	$(VENV)/bin/python -m pytest -q tests
+	ORTHOSIS_SLURM_TEST=$${ORTHOSIS_SLURM_TEST-1} $(VENV)/bin/python -m pytest -q tests
+
+# The sweep through snakemake --executor slurm on a local one-node Slurm (root; a few minutes).
+slurm-test: setup
+	ORTHOSIS_SLURM_TEST=1 $(VENV)/bin/python -m pytest -q -s -m slurm tests/test_sweep_slurm.py
 
 test-fast: setup
 	$(VENV)/bin/python -m pytest -q tests -m "not slow"
