@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.log import get_logger
+from pipeline.log import get_logger, progress
 from reconstruction import tolerances as tol
 from reconstruction.stereo_pairs import (RectifiedPair, View, consistency_neighbours, covisibility,
                                          rectify_pair, select_partners, views_from_model)
@@ -306,7 +306,7 @@ def dense_cpu(reconstruction, image_dir: Path, options: DenseCpuOptions,
     t_depth = time.perf_counter() - t1
     pts_all, col_all, dir_all = [], [], []
     t2 = time.perf_counter()
-    for i, view in enumerate(views):
+    for i, view in progress(enumerate(views), len(views), "dense (cpu) fusion", log):
         pts, uv, _ = fuse_view(i, views, depths, neighbours[i], options.pixel_stride)
         inside = np.all((pts >= lo) & (pts <= hi), axis=1)
         pts, uv = pts[inside], uv[inside]
