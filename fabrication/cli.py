@@ -11,18 +11,12 @@ import argparse
 import json
 
 from pipeline.errors import InputError
+from pipeline.options import parse_json
 
 
 def _json_arg(name: str, text: str | None) -> dict | None:
-    if text is None:
-        return None
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"--{name}: not valid JSON ({exc.msg} at column {exc.colno}); expected a JSON object") from None
-    if value is not None and not isinstance(value, dict):
-        raise InputError(f"--{name}: expected a JSON object, got {type(value).__name__}")
-    return value
+    """``--name`` as a JSON object; None when the option was not given."""
+    return None if text is None else parse_json(text, f"--{name}")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

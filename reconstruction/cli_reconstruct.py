@@ -10,21 +10,7 @@ import argparse
 import json
 
 from pipeline.errors import InputError
-
-
-def parse_json(text: str | None, key: str) -> dict:
-    """A JSON object given on the command line (None or "" -> {}); InputError naming the option otherwise."""
-    if text is None or text.strip() == "":
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{key}: not valid JSON ({exc.msg} at column {exc.colno}); expected a JSON object") from None
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise InputError(f"{key}: expected a JSON object, got {type(value).__name__}")
-    return value
+from pipeline.options import parse_json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

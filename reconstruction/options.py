@@ -14,18 +14,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import InputError
-
-
-def _check_keys(section: str, d: Any, cls: type) -> dict:
-    if d is None:
-        return {}
-    if not isinstance(d, dict):
-        raise InputError(f"{section}: expected a mapping of options, got {type(d).__name__}")
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(d) - set(names))
-    if unknown:
-        raise InputError(f"{section}.{unknown[0]}: unknown key; expected one of {', '.join(names)}")
-    return dict(d)
+from pipeline.options import check_keys as _check_keys
 
 
 def _enum(section: str, key: str, value: Any, allowed: tuple[str, ...]) -> str:

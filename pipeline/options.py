@@ -1,0 +1,40 @@
+"""Helpers shared by the stages' option dataclasses and command lines."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+from pipeline.errors import InputError
+
+
+def check_keys(section: str, d: Any, cls: type) -> dict:
+    """``d`` as a dict after checking that every key is a field of dataclass ``cls``.
+
+    None gives {}; a non-mapping or an unknown key raises InputError naming ``section.key``.
+    """
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise InputError(f"{section}: expected a mapping of options, got {type(d).__name__}")
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(d) - set(names))
+    if unknown:
+        raise InputError(f"{section}.{unknown[0]}: unknown key; expected one of {', '.join(names)}")
+    return dict(d)
+
+
+def parse_json(text: str | None, key: str) -> dict:
+    """A JSON object given on the command line (None, "" or null -> {}); InputError naming ``key`` otherwise."""
+    if text is None or text.strip() == "":
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{key}: not valid JSON ({exc.msg} at column {exc.colno}); expected a JSON object") from None
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise InputError(f"{key}: expected a JSON object, got {type(value).__name__}")
+    return value
