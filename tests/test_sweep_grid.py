@@ -92,4 +92,6 @@ def test_config_sweep_section_parses_as_the_rules_pass_it():
          "tol_developability_deg": config["design"]["tol_developability_deg"], "design": {}}
     opts = SweepOptions.from_dict(d)
     assert opts.cuts == (5, 6, 7, 8) and opts.weights == ((1.0, 1.0), (10.0, 1.0))
-    assert set(opts.score) == set(SweepOptions().score)
+    # the schema's defaults (docs/config.md) and the code's are the same numbers
+    assert opts.score == SweepOptions().score
+    assert (opts.runners_up, opts.surface_max_points) == (SweepOptions().runners_up, SweepOptions().surface_max_points)

@@ -174,20 +174,23 @@ properties:
         items: {type: integer, minimum: 2}
         minItems: 1
         default: [5, 6, 7, 8]
-      min_gap_mm: {type: number, exclusiveMinimum: 0, default: 30}
+        description: numbers of cuts ζ of the design-space grid (paper Table 1)
+      min_gap_mm: {type: number, exclusiveMinimum: 0, default: 30, description: consecutive cuts of S at least this far apart}
       polygon_degrees:
         type: array
         items: {type: integer, minimum: 3}
         minItems: 1
         default: [5, 6, 7]
+        description: polygon degrees n of the grid
       weights:
         type: array
         minItems: 1
         items: {type: array, items: {type: number, minimum: 0}, minItems: 2, maxItems: 2}
         default: [[1, 1], [10, 1]]
-      max_mean_length_violation_mm: {type: number, minimum: 0, default: 0.5}
-      max_mean_developability_violation_deg: {type: number, minimum: 0, default: 1}
-      shards: {type: integer, minimum: 1, default: 8}
+        description: penalty weight pairs w of the grid, in this order
+      max_mean_length_violation_mm: {type: number, minimum: 0, default: 0.5, description: "the paper's filter, mm"}
+      max_mean_developability_violation_deg: {type: number, minimum: 0, default: 1, description: "the paper's filter, deg"}
+      shards: {type: integer, minimum: 1, default: 8, description: "jobs the grid is split into (design k goes to shard k mod shards)"}
       limit:
         type: [integer, "null"]
         minimum: 1
@@ -201,14 +204,38 @@ properties:
           sum of weight * metric / scale, lower is better; metrics not given keep their defaults
         additionalProperties: false
         properties:
-          twist_deg: {$ref: "#/$defs/score_term"}
-          spike_excess: {$ref: "#/$defs/score_term"}
-          concave_share: {$ref: "#/$defs/score_term"}
-          spacing_cv: {$ref: "#/$defs/score_term"}
-          surface_distance_mm: {$ref: "#/$defs/score_term"}
-          protrusion_share: {$ref: "#/$defs/score_term"}
-          mean_length_violation_mm: {$ref: "#/$defs/score_term"}
-          mean_developability_violation_deg: {$ref: "#/$defs/score_term"}
+          twist_deg:
+            $ref: "#/$defs/score_term"
+            default: {weight: 1, scale: 10}
+            description: band rotation beyond the ellipses' own turn, deg
+          spike_excess:
+            $ref: "#/$defs/score_term"
+            default: {weight: 1, scale: 0.15}
+            description: largest vertex radius over the regular n-gon's (affine-normalised)
+          concave_share:
+            $ref: "#/$defs/score_term"
+            default: {weight: 1, scale: 0.05}
+            description: share of zig-zag folds bent concave
+          spacing_cv:
+            $ref: "#/$defs/score_term"
+            default: {weight: 1, scale: 0.2}
+            description: coefficient of variation of the gaps of S
+          surface_distance_mm:
+            $ref: "#/$defs/score_term"
+            default: {weight: 1, scale: 1}
+            description: mean distance of the arm cloud to the folded surface, mm
+          protrusion_share:
+            $ref: "#/$defs/score_term"
+            default: {weight: 1, scale: 0.05}
+            description: share of arm points outside the folded shell
+          mean_length_violation_mm:
+            $ref: "#/$defs/score_term"
+            default: {weight: 0, scale: 0.5}
+            description: the paper's metric (already bounded by the filter)
+          mean_developability_violation_deg:
+            $ref: "#/$defs/score_term"
+            default: {weight: 0, scale: 1}
+            description: the paper's metric (already bounded by the filter)
       runners_up:
         type: integer
         minimum: 0

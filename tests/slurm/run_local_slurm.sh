@@ -33,9 +33,13 @@ if ! command -v slurmctld >/dev/null || ! command -v slurmdbd >/dev/null || ! co
     log "installing $PKGS"
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -qq
-    # policy-rc.d keeps the packages from starting their system services
-    printf '#!/bin/sh\nexit 101\n' > /usr/sbin/policy-rc.d && chmod +x /usr/sbin/policy-rc.d
+    # a policy-rc.d that says no keeps the packages from starting their system services
+    RCD_ADDED=0
+    if [ ! -e /usr/sbin/policy-rc.d ]; then
+        printf '#!/bin/sh\nexit 101\n' > /usr/sbin/policy-rc.d && chmod +x /usr/sbin/policy-rc.d && RCD_ADDED=1
+    fi
     apt-get install -y -qq --no-install-recommends $PKGS >/dev/null
+    [ "$RCD_ADDED" = 1 ] && rm -f /usr/sbin/policy-rc.d
 fi
 log "$(slurmctld -V), $(munged -V 2>&1 | head -1), $(mariadbd --version | awk '{print $3}')"
 
