@@ -27,6 +27,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+
+# One BLAS thread (what the sweep does): OpenBLAS workers left spinning after the
+# baseline would otherwise be billed to the timing of ours.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 import statistics
 import sys
 import time

@@ -46,8 +46,10 @@ def fold_dict(pattern: FlatPattern, title: str = "Yoshimura orthosis") -> dict:
         "orthosis:vertices_ring": topo.vertex_ring.tolist(),
         "orthosis:vertices_column": topo.vertex_column.tolist(),
         "orthosis:max_edge_strain": round(pattern.max_edge_strain, 8),
+        "orthosis:designed_form_max_edge_strain": round(pattern.designed_max_edge_strain, 8),
+        "orthosis:max_fold_deviation_mm": round(pattern.max_fold_deviation_mm, 6),
         "file_frames": [{
-            "frame_title": "folded around the arm (world frame)",
+            "frame_title": "folded around the arm (world frame; the flat pattern's folded state nearest to the design)",
             "frame_classes": ["foldedForm"],
             "frame_attributes": ["3D"],
             "frame_parent": 0,

@@ -35,8 +35,8 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 
-from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, LENGTH_REACH, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR,
-                               MAX_INNER, PENALTY, SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD)
+from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, GAP_MODEL_MARGIN_RAD, GAP_MODEL_MIN_RAD, GAP_MODEL_WEIGHT, LENGTH_REACH, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR,
+                               MAX_INNER, PENALTY, START_AGAIN_DEG, START_AGAIN_MM, SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD)
 from design import yoshimura as yo
 from pipeline.errors import InputError
 
@@ -171,6 +171,7 @@ class _Problem:
     def values(self, x: np.ndarray):
         """(r_A (ζ,), L (N,) mm, d (n_inner,) deg) at x; keeps intermediates for derivatives()."""
         h = 0.5 * (x[self.nxt] - x + self.wrap)
+        self.gap = 2.0 * h
         m = x + h
         sec = 1.0 / np.cos(h)
         th = np.tan(h)
@@ -285,6 +286,7 @@ def _static(zeta: int, n: int) -> SimpleNamespace:
         wrap=np.where(vid % n == n - 1, 2.0 * np.pi, 0.0),      # gap n-1 closes through 2 pi
         cv=cv, cp=cp, cq=cq, crow=crow, n_inner=len(topo.inner),
         cflat=(crow[:, None] * N + cols).ravel(),
+        gap_matrix=np.eye(N)[nxt] - np.eye(N),          # gaps(x + s) = gaps(x) + gap_matrix @ s
     )
     for val in ns.__dict__.values():
         if isinstance(val, np.ndarray):
@@ -321,6 +323,12 @@ class _Model:
         self.Al, self.vl0r = -dL, prob.tol_len - L[self.rows_l]
         self.sets = sets   # active developability sets (+1 / -1 / 0) of the last step: the warm start
         self.has_l = len(self.rows_l) > 0
+        # the envelope (gaps between consecutive tangent angles, linear in phi):
+        # a step must keep every gap in [lo, hi]; enforced in the model by a stiff
+        # hinge so that steps slide along the bound instead of being refused
+        gap = prob.gap
+        self.gap_lo0 = GAP_MODEL_MIN_RAD - gap          # > 0 where the lower bound is violated (s = 0)
+        self.gap_hi0 = gap - (np.pi - GAP_MODEL_MARGIN_RAD)
         self.q0 = self.value(np.zeros_like(self.g0))
         self.q_last = self.q0   # q at the step minimise() returned last
 
@@ -331,7 +339,9 @@ class _Model:
         if self.has_l:
             vl = np.maximum(0.0, self.vl0r + self.Al @ s)
             q += 0.5 * p.wL ** 2 * float(vl @ vl)
-        return q
+        gs = s[p.nxt] - s
+        vlo, vhi = np.maximum(0.0, self.gap_lo0 - gs), np.maximum(0.0, self.gap_hi0 + gs)
+        return q + 0.5 * GAP_MODEL_WEIGHT ** 2 * float(vlo @ vlo + vhi @ vhi)
 
     def minimise(self, damping: float) -> np.ndarray:
         """argmin_s q(s) + damping/2 |s|^2 by semi-smooth Newton on the active sets.
@@ -387,11 +397,12 @@ class _Model:
             else:
                 dd = d0 if s is None else d0 + B @ s
                 state = (dd > tol).astype(np.int8) - (dd < -tol)
+            gs = 0.0 if s is None else s[p.nxt] - s
+            act_lo, act_hi = (self.gap_lo0 - gs) > 0, (self.gap_hi0 + gs) > 0
+            key = state.tobytes() + act_lo.tobytes() + act_hi.tobytes()
             if self.has_l:
                 act_l = (self.vl0r + (self.Al @ s if s is not None else 0.0)) > 0
-                key = state.tobytes() + act_l.tobytes()
-            else:
-                key = state.tobytes()
+                key += act_l.tobytes()
             if key == prev:
                 break
             prev = key
@@ -405,6 +416,13 @@ class _Model:
                 Aa = self.Al[act_l]
                 H += p.wL ** 2 * (Aa.T @ Aa)
                 rhs -= p.wL ** 2 * (Aa.T @ self.vl0r[act_l])
+            if act_lo.any() or act_hi.any():
+                wG2, G = GAP_MODEL_WEIGHT ** 2, p.gap_matrix
+                for act, sign, g0 in ((act_lo, 1.0, self.gap_lo0), (act_hi, -1.0, self.gap_hi0)):
+                    if act.any():
+                        Ga = G[act]
+                        H += wG2 * (Ga.T @ Ga)
+                        rhs += (sign * wG2) * (Ga.T @ g0[act])
             _, s, info = _dposv(H.T, rhs, overwrite_a=1)   # H.T: the same symmetric matrix, Fortran order
             if info != 0:
                 return None, None, None
@@ -473,6 +491,12 @@ def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):
                 converged = True
                 break
     return x, cost, n_eval, converged
+
+
+def _settled(prob: _Problem, x: np.ndarray) -> bool:
+    """True when x violates no tolerance by more than START_AGAIN_* (no further start is needed)."""
+    _, L, d = prob.values(x)
+    return bool(np.all(np.abs(d) <= prob.tol_dev + START_AGAIN_DEG) and np.all(L >= prob.tol_len - START_AGAIN_MM))
 
 
 # -- BLAS threads ----------------------------------------------------------------
@@ -614,16 +638,23 @@ def optimize_design(rings, opts: DesignOptions, phi0_rad: np.ndarray | None = No
         x, cost, n_eval, converged = _solve(prob, phi0.ravel(), budget)
         # more starts: ring 0 turned by fractions of a step (the problem has many
         # local minima; the lowest cost wins, so more starts are never worse)
+        # more starts: only while the best result still violates a tolerance by
+        # more than START_AGAIN_* (a start that lands in such a local minimum,
+        # typically two tangent points merged, is the exception, not the rule)
+        n_starts = 1
         for k in range(1, opts.starts if phi0_rad is None else 1):
+            if _settled(prob, x):
+                break
             xk, ck, ek, convk = _solve(prob, initial_guess(rings, n, 2.0 * np.pi / n * k / opts.starts).ravel(), budget)
             n_eval += ek
+            n_starts += 1
             if ck < cost:
                 x, cost, converged = xk, ck, convk
     phi = x.reshape(zeta, n)
     # canonical form: phi_{c,0} in [0, 2 pi) (the same polygon, only the labels' 2 pi)
     phi = phi - 2.0 * np.pi * np.floor(phi[:, :1] / (2.0 * np.pi))
     metrics = evaluate_metrics(phi, rings, opts)
-    metrics.update(objective=float(cost), converged=bool(converged), n_evaluations=int(n_eval),
+    metrics.update(objective=float(cost), converged=bool(converged), n_evaluations=int(n_eval), n_starts=n_starts,
                    runtime_s=time.perf_counter() - t0)
     return DesignResult(phi_rad=phi, vertices_mm=yo.polygon_vertices(phi, rings), metrics=metrics,
                         options=opts, heights_mm=rings.heights_mm.copy())

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from design.tolerances import FLAT_MAX_STRAIN_TARGET
+from design.tolerances import FLAT_MAX_STRAIN_TARGET, FOLD_DEVIATION_WARN_MM
 from design.ellipse_set import EllipseSet
 from design.export_fold import write_fold
 from design.export_svg import svg_size_mm, write_svg
@@ -201,13 +201,18 @@ def run_design(ellipses_json: str | os.PathLike, out_dir: str | os.PathLike, opt
     pattern = develop(res.vertices_mm)
     within = all(m[k] <= v for k, v in PAPER_FILTER.items())
     met = pattern.max_edge_strain <= FLAT_MAX_STRAIN_TARGET
-    log.info("flat development: worst edge strain %.3f %% (target <= %.1f %% for designs within the paper's filter; "
-             "this design is %swithin it, target %s)", 100 * pattern.max_edge_strain, 100 * FLAT_MAX_STRAIN_TARGET,
-             "" if within else "not ", "met" if met else "not met")
-    if within and not met:
-        log.warning("the folded form's angle defects (up to %.2f deg) cannot be flattened within %.1f %%: "
-                    "other cuts or another polygon degree (see the sweep) give a more developable design",
-                    m["max_abs_developability_error_deg"], 100 * FLAT_MAX_STRAIN_TARGET)
+    log.info("flat development: worst edge strain %.3f %% against the designed form", 100 * pattern.designed_max_edge_strain)
+    if pattern.max_fold_deviation_mm > 0:
+        log.info("realised folded form (the folded state of the flat pattern nearest to the design, "
+                 "edge strain <= %.2f %%): vertices move up to %.2f mm from the designed polygons",
+                 100 * pattern.max_edge_strain, pattern.max_fold_deviation_mm)
+    log.info("FOLD file: flat vs folded worst edge strain %.3f %% (target <= %.1f %% for designs within the paper's "
+             "filter; this design is %swithin it, target %s)", 100 * pattern.max_edge_strain,
+             100 * FLAT_MAX_STRAIN_TARGET, "" if within else "not ", "met" if met else "not met")
+    if pattern.max_fold_deviation_mm > FOLD_DEVIATION_WARN_MM:
+        log.warning("the folded form's angle defects (up to %.2f deg) move the realised orthosis %.2f mm from the "
+                    "design: other cuts or another polygon degree (see the sweep) give a more developable design",
+                    m["max_abs_developability_error_deg"], pattern.max_fold_deviation_mm)
     if pattern.n_fold_sign_mismatch:
         log.warning("%d crease(s) fold against their Yoshimura assignment in the optimised form (concave spots)",
                     pattern.n_fold_sign_mismatch)
@@ -224,6 +229,8 @@ def run_design(ellipses_json: str | os.PathLike, out_dir: str | os.PathLike, opt
         "metrics": {**m, "within_paper_filter": within,
                     "flat_max_edge_strain": pattern.max_edge_strain,
                     "flat_mean_edge_strain": pattern.mean_edge_strain,
+                    "designed_form_max_edge_strain": pattern.designed_max_edge_strain,
+                    "max_fold_deviation_mm": pattern.max_fold_deviation_mm,
                     "flat_min_face_area_mm2": pattern.min_flat_face_area_mm2,
                     "n_fold_sign_mismatch": pattern.n_fold_sign_mismatch,
                     "max_fold_angle_deg": float(np.abs(pattern.fold_angle_deg).max())},

@@ -7,6 +7,13 @@
 # a gap <= 0 turns the polygon inside out.
 GAP_MIN_RAD = 1e-3
 GAP_MARGIN_RAD = 1e-2
+# The optimiser's local model keeps each step inside a slightly smaller set
+# (a stiff hinge on the linear gap constraints), so that iterates slide along
+# the bound where the optimum lies on it (two tangent points merging) instead
+# of having their steps refused until the damping stalls.
+GAP_MODEL_MIN_RAD = 2e-3
+GAP_MODEL_MARGIN_RAD = 2e-2
+GAP_MODEL_WEIGHT = 1e5
 
 # -- optimiser (design.optimize) ---------------------------------------------
 # Constraint violations enter the least-squares cost multiplied by PENALTY * w
@@ -16,12 +23,16 @@ GAP_MARGIN_RAD = 1e-2
 # first, then crawls along the constraints).  Where the constraints can be met,
 # the result violates them by thousandths of a degree (bench/bench_design.py).
 PENALTY = 1.0
-SOLVER_FTOL = 2e-3         # stop when an accepted step lowers the cost by less than this share (and predicts no more)
+SOLVER_FTOL = 1e-2         # stop when an accepted step lowers the cost by less than this share (and predicts no more)
 SOLVER_XTOL_RAD = 1e-9     # ... or the step is shorter than this (max over phi)
 SOLVER_GTOL = 1e-12        # ... or the cost is this small
 LM_LAMBDA0 = 0.1           # initial Levenberg-Marquardt damping (relative to max diag of the area Hessian)
 LM_LAMBDA_MAX = 1e12       # give up (converged to a non-improvable point) beyond this damping
 LM_STALL_FACTOR = 1e4      # a model step that gains nothing even with this much more damping: converged
+# Another initial guess is tried (up to DesignOptions.starts) while the best
+# result still exceeds tol_F or falls short of tol_L by more than these.
+START_AGAIN_DEG = 0.25
+START_AGAIN_MM = 0.25
 MAX_INNER = 6              # semi-smooth Newton steps (active-set changes) per model solve
 LENGTH_REACH = 1.5         # sides shorter than this times tol_L are linearised; longer ones cannot reach it in a step
 
@@ -33,3 +44,13 @@ HEIGHT_MATCH_MM = 1e-3     # a requested cut height matches a height of E within
 FLAT_MAX_STRAIN_TARGET = 0.01   # the target: flat vs folded edge lengths within 1 %
 FLAT_SLP_ITERATIONS = 20        # minimax polish of the development (sequential LP steps)
 FLAT_SLP_RADIUS_MM = 2.0        # its initial trust region (max vertex move per step)
+
+# -- realised folded form (design.realise) --------------------------------------
+# The FOLD file's folded form is the folded state nearest to the design whose
+# development needs at most FLAT_STRAIN_BUDGET edge strain (half the target,
+# so the penalised solution stays well inside it).
+FLAT_STRAIN_BUDGET = 0.005
+REALISE_PENALTIES = (1e2, 1e3, 1e4)   # weight of the strain beyond the budget (per unit strain) vs 1 mm deviation
+REALISE_MAX_NFEV = 100                # least-squares evaluations per penalty step
+FOLD_DEVIATION_WARN_MM = 1.0         # the design stage warns when the realised form moves further than this
+REALISE_GAUGE_WEIGHT = 1e-6           # keeps the flat sheet's rigid motion fixed (per mm)

@@ -30,7 +30,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from design.tolerances import FLAT_SLP_ITERATIONS, FLAT_SLP_RADIUS_MM
+from design.realise import realise
+from design.tolerances import FLAT_SLP_ITERATIONS, FLAT_SLP_RADIUS_MM, FLAT_STRAIN_BUDGET
 
 
 
@@ -104,6 +105,11 @@ class FlatPattern:
     sheet; edges (E, 2); assignment (E,) 'B' | 'M' | 'V'; fold_angle_deg (E,)
     in [-180, 180], valley positive, 0 on the border; plus the topology's labels
     and quality numbers (max_edge_strain: max |l_flat - l_folded| / l_folded).
+    folded_mm is the realised folded form (design.realise): the designed one
+    where its development is within the strain budget, otherwise the nearest
+    folded state whose development is; designed_max_edge_strain is the best
+    development's strain against the designed form, max_fold_deviation_mm the
+    largest distance between realised and designed vertices.
     """
 
     topology: FlatTopology
@@ -115,6 +121,8 @@ class FlatPattern:
     mean_edge_strain: float
     n_fold_sign_mismatch: int
     min_flat_face_area_mm2: float
+    designed_max_edge_strain: float = 0.0
+    max_fold_deviation_mm: float = 0.0
 
     @property
     def faces(self) -> np.ndarray:
@@ -262,8 +270,12 @@ def fold_angles(folded_mm: np.ndarray, faces: np.ndarray, edges: np.ndarray, edg
     return out
 
 
-def develop(vertices_mm: np.ndarray) -> FlatPattern:
+def develop(vertices_mm: np.ndarray, strain_budget: float | None = FLAT_STRAIN_BUDGET) -> FlatPattern:
     """Flat pattern with the overlap column for folded vertices (ζ, n, 3) mm.
+
+    strain_budget: the largest edge strain left between the flat pattern and
+    the folded form it reports (design.realise); None keeps the designed form
+    and reports the best development's strain against it.
 
     Crease assignment: ring edges valley (they rest on the arm), band diagonals
     mountain, the outline (rings 0 and ζ-1, the free seam diagonals of column 0
@@ -283,6 +295,12 @@ def develop(vertices_mm: np.ndarray) -> FlatPattern:
 
     with single_blas_thread():   # small matrices: threads only wait for each other
         flat = _refine(_bfs_layout(topo.faces, lengths, len(folded)), topo.edges, target)
+        designed_strain = float(np.abs(np.linalg.norm(flat[ei] - flat[ej], axis=1) / target - 1.0).max())
+        deviation = 0.0
+        if strain_budget is not None and designed_strain > strain_budget:
+            real = realise(P.reshape(-1, 3), flat, topo.edges, topo.vertex_folded, strain_budget)
+            folded, flat, deviation = real.folded_mm[topo.vertex_folded], real.flat_mm, real.max_deviation_mm
+            target = np.linalg.norm(folded[ei] - folded[ej], axis=1)
     flat = _orient(flat, topo)
     l_flat = np.linalg.norm(flat[ei] - flat[ej], axis=1)
     strain = np.abs(l_flat - target) / target
@@ -296,4 +314,5 @@ def develop(vertices_mm: np.ndarray) -> FlatPattern:
     return FlatPattern(topology=topo, flat_mm=flat, folded_mm=folded, assignment=assignment,
                        fold_angle_deg=angle, max_edge_strain=float(strain.max()),
                        mean_edge_strain=float(strain.mean()), n_fold_sign_mismatch=mismatch,
-                       min_flat_face_area_mm2=float(area.min()))
+                       min_flat_face_area_mm2=float(area.min()), designed_max_edge_strain=designed_strain,
+                       max_fold_deviation_mm=float(deviation))
