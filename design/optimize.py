@@ -35,7 +35,7 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 
-from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, GAP_MODEL_MARGIN_RAD, GAP_MODEL_MIN_RAD, GAP_MODEL_WEIGHT, LENGTH_REACH, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR,
+from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, GAP_MODEL_MARGIN_RAD, GAP_MODEL_MIN_RAD, GAP_MODEL_WEIGHT, GAP_REACH_RAD, LENGTH_REACH, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR,
                                MAX_INNER, PENALTY, START_AGAIN_DEG, START_AGAIN_MM, SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD)
 from design import yoshimura as yo
 from pipeline.errors import InputError
@@ -300,55 +300,59 @@ def _valid(x: np.ndarray, prob: _Problem) -> bool:
 
 
 class _Model:
-    """Local model of the cost at x, exact in the hinges, linear in L and d:
+    """Local model of the cost at x, exact in the hinges, linear in L, d and the gaps:
 
-    q(s) = c0 + g0.s + 1/2 s^T H0 s + 1/2 wL^2 sum max(0, vl0 + A s)^2
-           + 1/2 wD^2 sum max(0, |d0 + B s| - tol_F)^2,
+    q(s) = c0 + g0.s + 1/2 s^T H0 s + 1/2 sum_r max(0, c_r + R_r s)^2,
 
-    H0 = J_A^T J_A + H_A (A = -dL/dphi, B = dd/dphi).  Because the hinges act on
-    the linearised L and d, a step sees the constraints it would switch on
-    (plain Gauss-Newton on the hinge residuals does not, and crawls); the last
-    step's active sets warm-start the next model.
+    H0 = J_A^T J_A + H_A.  Every hinge is one row r of (R, c), one-sided
+    (active when c_r + R_r s > 0):
+
+      wD (d0 + B s - tol_F),  wD (-d0 - B s - tol_F)      developability (B = dd/dphi), Eq. 10d
+      wL (tol_L - L0 - dL s)                               sides within reach, Eq. 10c
+      wG (lo - gap0 - G s),   wG (gap0 + G s - hi)        the envelope, kept by a stiff hinge
+
+    Because the hinges act on the linearised quantities, a step sees the
+    constraints it would switch on (plain Gauss-Newton on the hinge residuals
+    does not, and crawls), and it slides along the envelope's bounds instead of
+    being refused there.  The last step's active rows warm-start the next model.
     """
 
     def __init__(self, prob: _Problem, vals, ders, sets=None):
         self.prob = prob
-        r_area, L, self.d0 = vals
-        J_area, H_area, dL, self.B = ders
+        r_area, L, d0 = vals
+        J_area, H_area, dL, B = ders
         self.H0 = J_area.T @ J_area + H_area
         self.g0 = J_area.T @ r_area
         self.c0 = 0.5 * float(r_area @ r_area)
-        # only the sides within reach can switch their hinge on (Problem.derivatives)
-        self.rows_l = prob.rows_l
-        self.Al, self.vl0r = -dL, prob.tol_len - L[self.rows_l]
-        self.sets = sets   # active developability sets (+1 / -1 / 0) of the last step: the warm start
-        self.has_l = len(self.rows_l) > 0
-        # the envelope (gaps between consecutive tangent angles, linear in phi):
-        # a step must keep every gap in [lo, hi]; enforced in the model by a stiff
-        # hinge so that steps slide along the bound instead of being refused
-        gap = prob.gap
-        self.gap_lo0 = GAP_MODEL_MIN_RAD - gap          # > 0 where the lower bound is violated (s = 0)
-        self.gap_hi0 = gap - (np.pi - GAP_MODEL_MARGIN_RAD)
+        wD, wL, wG, tol = prob.wD, prob.wL, GAP_MODEL_WEIGHT, prob.tol_dev
+        gap, G = prob.gap, prob.gap_matrix
+        n_inner, N = len(d0), prob.N
+        # gap rows only near their bound (like the sides): a step that jumps a far
+        # bound is refused by _valid and the damping raised
+        lo = np.flatnonzero(gap < GAP_REACH_RAD)
+        hi = np.flatnonzero(gap > np.pi - GAP_REACH_RAD)
+        wB = wD * B
+        # rows: [d+ (n_inner), d- (n_inner), gap lo, gap hi, sides]; the warm start
+        # (self.sets) keeps the developability rows and the gaps' states by gap index
+        self.R = np.concatenate([wB, -wB, -wG * G[lo], wG * G[hi], -wL * dL])
+        self.c = np.concatenate([wD * (d0 - tol), wD * (-d0 - tol), wG * (GAP_MODEL_MIN_RAD - gap[lo]),
+                                 wG * (gap[hi] - (np.pi - GAP_MODEL_MARGIN_RAD)), wL * (prob.tol_len - L[prob.rows_l])])
+        self.split = (2 * n_inner, 2 * n_inner + len(lo), 2 * n_inner + len(lo) + len(hi))
+        self.gap_rows = (lo, hi, N)
+        self.sets = sets
         self.q0 = self.value(np.zeros_like(self.g0))
         self.q_last = self.q0   # q at the step minimise() returned last
 
     def value(self, s: np.ndarray) -> float:
-        p = self.prob
-        vd = np.maximum(0.0, np.abs(self.d0 + self.B @ s) - p.tol_dev)
-        q = self.c0 + float(self.g0 @ s) + 0.5 * float(s @ (self.H0 @ s)) + 0.5 * p.wD ** 2 * float(vd @ vd)
-        if self.has_l:
-            vl = np.maximum(0.0, self.vl0r + self.Al @ s)
-            q += 0.5 * p.wL ** 2 * float(vl @ vl)
-        gs = s[p.nxt] - s
-        vlo, vhi = np.maximum(0.0, self.gap_lo0 - gs), np.maximum(0.0, self.gap_hi0 + gs)
-        return q + 0.5 * GAP_MODEL_WEIGHT ** 2 * float(vlo @ vlo + vhi @ vhi)
+        v = np.maximum(0.0, self.c + self.R @ s)
+        return self.c0 + float(self.g0 @ s) + 0.5 * float(s @ (self.H0 @ s)) + 0.5 * float(v @ v)
 
     def minimise(self, damping: float) -> np.ndarray:
-        """argmin_s q(s) + damping/2 |s|^2 by semi-smooth Newton on the active sets.
+        """argmin_s q(s) + damping/2 |s|^2 by semi-smooth Newton on the active rows.
 
-        Each inner step solves the quadratic of the current active sets (by
-        Cholesky: the matrix is positive definite) until the sets stop changing,
-        starting from the sets of the previous step (usually already right).
+        Each inner step solves the quadratic of the current active rows (by
+        Cholesky: the matrix is positive definite) until they stop changing,
+        starting from the rows of the previous step (usually already right).
         If the result does not lower q, a cold start from s = 0 follows, and if
         that fails too its first step, a descent direction of the convex
         q + damping, is halved until it does.  A zero step means no progress
@@ -381,57 +385,35 @@ class _Model:
         return zero
 
     def _newton(self, Hd: np.ndarray, warm):
-        """Semi-smooth Newton from s = 0 (or from the active sets ``warm``) -> (s, first step, sets).
-
-        The developability hinge of vertex v is on above (+1) or below (-1) the
-        tolerance band (``state``); only the rows that are on enter the matrix.
-        """
-        p = self.prob
-        wD2, tol = p.wD ** 2, p.tol_dev
-        B, d0 = self.B, self.d0
+        """Semi-smooth Newton from s = 0 (or from the active rows ``warm``) -> (s, first step, active rows)."""
+        R, c = self.R, self.c
         s = first = None
         prev = None
+        act = c > 0
+        a, b, e = self.split
+        lo, hi, N = self.gap_rows
+        if warm is not None:
+            act[:a] = warm[0]
+            act[a:b] = warm[1][lo]
+            act[b:e] = warm[2][hi]
         for _ in range(MAX_INNER):
-            if warm is not None:
-                state, warm = warm, None
-            else:
-                dd = d0 if s is None else d0 + B @ s
-                state = (dd > tol).astype(np.int8) - (dd < -tol)
-            gs = 0.0 if s is None else s[p.nxt] - s
-            act_lo, act_hi = (self.gap_lo0 - gs) > 0, (self.gap_hi0 + gs) > 0
-            key = state.tobytes() + act_lo.tobytes() + act_hi.tobytes()
-            if self.has_l:
-                act_l = (self.vl0r + (self.Al @ s if s is not None else 0.0)) > 0
-                key += act_l.tobytes()
+            key = act.tobytes()
             if key == prev:
                 break
             prev = key
-            on = state != 0
-            Ba = B[on]
-            H = Ba.T @ Ba
-            H *= wD2
+            Ra = R[act]
+            H = Ra.T @ Ra
             H += Hd
-            rhs = wD2 * (Ba.T @ (tol * state[on] - d0[on])) - self.g0
-            if self.has_l and act_l.any():
-                Aa = self.Al[act_l]
-                H += p.wL ** 2 * (Aa.T @ Aa)
-                rhs -= p.wL ** 2 * (Aa.T @ self.vl0r[act_l])
-            if act_lo.any() or act_hi.any():
-                wG2, G = GAP_MODEL_WEIGHT ** 2, p.gap_matrix
-                for act, sign, g0 in ((act_lo, 1.0, self.gap_lo0), (act_hi, -1.0, self.gap_hi0)):
-                    if act.any():
-                        Ga = G[act]
-                        H += wG2 * (Ga.T @ Ga)
-                        rhs += (sign * wG2) * (Ga.T @ g0[act])
+            rhs = -(Ra.T @ c[act]) - self.g0
             _, s, info = _dposv(H.T, rhs, overwrite_a=1)   # H.T: the same symmetric matrix, Fortran order
             if info != 0:
                 return None, None, None
             if first is None:
                 first = s
-        else:
-            dd = d0 + B @ s
-            state = (dd > tol).astype(np.int8) - (dd < -tol)
-        return s, first, state
+            act = (c + R @ s) > 0
+        gl, gh = np.zeros(N, dtype=bool), np.zeros(N, dtype=bool)
+        gl[lo], gh[hi] = act[a:b], act[b:e]
+        return s, first, (act[:a].copy(), gl, gh)
 
 
 def _solve(prob: _Problem, x0: np.ndarray, max_evaluations: int):

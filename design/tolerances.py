@@ -14,6 +14,7 @@ GAP_MARGIN_RAD = 1e-2
 GAP_MODEL_MIN_RAD = 2e-3
 GAP_MODEL_MARGIN_RAD = 2e-2
 GAP_MODEL_WEIGHT = 1e5
+GAP_REACH_RAD = 0.5        # gaps within this of a bound enter the model (a step rarely moves a gap further)
 
 # -- optimiser (design.optimize) ---------------------------------------------
 # Constraint violations enter the least-squares cost multiplied by PENALTY * w
