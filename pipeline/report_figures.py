@@ -311,8 +311,14 @@ def design_rows(doc: dict) -> tuple[list[tuple], list[bool | None]]:
     add("optimiser", f"converged {fmt(m.get('converged'))}, {fmt(m.get('n_evaluations'))} evaluations, "
         f"{fmt(m.get('runtime_s'))} s", bad=None if m.get("converged") is None else not m["converged"])
     if "flat_max_edge_strain" in m:
-        add("flat development: worst / mean edge strain (%)",
-            f"{100 * m['flat_max_edge_strain']:.3f} / {100 * m.get('flat_mean_edge_strain', float('nan')):.3f}")
+        add("flat vs folded (FOLD file): worst / mean edge strain (%)",
+            f"{100 * m['flat_max_edge_strain']:.3f} / {100 * m.get('flat_mean_edge_strain', float('nan')):.3f}",
+            "target ≤ 1 %", bad=m["flat_max_edge_strain"] > 0.01)
+    if "designed_form_max_edge_strain" in m:
+        add("designed form alone: worst edge strain of its best development (%)",
+            f"{100 * m['designed_form_max_edge_strain']:.3f}", "what the angle defects would need")
+        add("realised folded form: largest vertex move from the design (mm)", fmt(m.get("max_fold_deviation_mm")),
+            "rigid panels fold into the flat pattern's nearest folded state", bad=m.get("max_fold_deviation_mm", 0) > 1.0)
     if "n_fold_sign_mismatch" in m:
         add("creases folding against their assignment", m["n_fold_sign_mismatch"], "concave spots",
             bad=m["n_fold_sign_mismatch"] > 0)

@@ -149,3 +149,43 @@ def test_bad_rings():
     flat = EllipseSet(E.heights_mm[:3], E.center_mm[:3], E.theta_rad[:3], [30, 0, 30], [20, 20, 20], source="x")
     with pytest.raises(InputError, match="semi-axes"):
         O.optimize_design(flat, O.DesignOptions())
+
+
+def test_no_stall_where_the_optimum_lies_on_the_envelope_bound():
+    """Two tangent points merging (a gap at its lower bound) used to stall the solver with steps refused
+    (cost 10.5 where a derivative-free polish reached 2.3).  Now steps slide along the bound: the result
+    is a local minimum that Powell's method, started there, improves by under 5 %."""
+    from pathlib import Path
+    import json
+    from scipy.optimize import minimize
+
+    gt = Path(__file__).resolve().parents[1] / "data" / "synthetic_arm" / "ground_truth.json"
+    E = EllipseSet.from_records(json.loads(gt.read_text())["ellipses"], source=str(gt))
+    rings = E.subset([30, 60, 140, 210, 250])
+    opts = O.DesignOptions(polygon_degree=7, weights=(1.0, 1.0))
+    res = O.optimize_design(rings, opts)
+    prob = O._Problem(rings, opts)
+    x = res.phi_rad.ravel()
+    gaps = x[prob.nxt] - x + prob.wrap
+    assert gaps.min() < 2 * O.GAP_MODEL_MIN_RAD            # the case: the optimum is on the bound
+    cost = lambda z: prob.cost(prob.values(z)) if O._valid(z, prob) else 1e9  # noqa: E731
+    polished = minimize(cost, x, method="Powell", options=dict(maxfev=4000, xtol=1e-6, ftol=1e-9))
+    assert polished.fun >= 0.95 * cost(x)
+
+
+def test_extra_starts_run_only_while_a_tolerance_is_still_exceeded():
+    from pathlib import Path
+    import json
+
+    gt = Path(__file__).resolve().parents[1] / "data" / "synthetic_arm" / "ground_truth.json"
+    E = EllipseSet.from_records(json.loads(gt.read_text())["ellipses"], source=str(gt))
+    stuck = E.subset([30, 60, 140, 210, 250])               # start 0 ends with a 3.7 deg defect
+    one = O.optimize_design(stuck, O.DesignOptions(polygon_degree=7, weights=(1.0, 1.0)))
+    four = O.optimize_design(stuck, O.DesignOptions(polygon_degree=7, weights=(1.0, 1.0), starts=4))
+    assert one.metrics["n_starts"] == 1 and four.metrics["n_starts"] > 1
+    assert four.metrics["objective"] <= one.metrics["objective"]
+    assert four.metrics["max_abs_developability_error_deg"] < one.metrics["max_abs_developability_error_deg"]
+    settled = E.subset([30, 60, 160, 200, 250])             # start 0 is within tol_F + 0.25 deg
+    r = O.optimize_design(settled, O.DesignOptions(polygon_degree=7, weights=(10.0, 1.0), starts=4))
+    assert r.metrics["n_starts"] == 1
+    assert r.metrics["max_abs_developability_error_deg"] <= 1.0 + O.START_AGAIN_DEG

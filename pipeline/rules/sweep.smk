@@ -10,7 +10,7 @@ SWEEP_SHARDS = int(SWEEP.get("shards", 8))
 SWEEP_DIR = f"results/{CASE}/sweep"
 # The sweep section plus the design tolerances (and any optimiser settings of
 # the design section), so the sweep optimises exactly as the design stage does.
-_SWEEP_DESIGN_KEYS = ("max_evaluations_per_cut",)
+_SWEEP_DESIGN_KEYS = ("max_evaluations_per_cut", "starts")
 SWEEP_OPTIONS = json.dumps(
     {
         **SWEEP,

@@ -164,6 +164,16 @@ properties:
         default: [10, 1]
       tol_length_mm: {type: number, exclusiveMinimum: 0, default: 20}
       tol_developability_deg: {type: number, exclusiveMinimum: 0, default: 1}
+      max_evaluations_per_cut:
+        type: integer
+        minimum: 1
+        default: 300
+        description: "optimiser budget: value evaluations per start are this times the number of cuts (the paper's 300 ζ); the sweep uses the same"
+      starts:
+        type: integer
+        minimum: 1
+        default: 1
+        description: "initial guesses tried while a tolerance is still exceeded by more than 0.25 deg / 0.25 mm (lowest cost wins); the sweep uses the same, and each extra start costs about one more optimisation"
   sweep:
     type: object
     additionalProperties: false
