@@ -53,6 +53,10 @@ def _score_defaults() -> dict[str, dict[str, float]]:
         "spacing_cv": {"weight": 1.0, "scale": 0.2},
         "surface_distance_mm": {"weight": 1.0, "scale": 1.0},
         "protrusion_share": {"weight": 1.0, "scale": 0.05},
+        # the largest single-vertex defect beyond tol_F: what the filter's mean hides, and what
+        # moves the rigid-panel folded state away from the design (about 0.8 mm per degree on
+        # the bundled arm, design/realise.py), so one degree costs about what 1 mm of fit does
+        "max_developability_violation_deg": {"weight": 1.0, "scale": 1.0},
         "mean_length_violation_mm": {"weight": 0.0, "scale": 0.5},
         "mean_developability_violation_deg": {"weight": 0.0, "scale": 1.0},
     }

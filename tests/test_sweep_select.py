@@ -115,7 +115,7 @@ def table(n_rows=40, seed=0):
         "twist_deg": rng.uniform(0, 40, n_rows), "spike_excess": rng.uniform(0, 0.5, n_rows),
         "concave_share": rng.uniform(0, 0.1, n_rows), "spacing_cv": rng.uniform(0, 0.6, n_rows),
         "surface_distance_mm": rng.uniform(1, 4, n_rows), "protrusion_share": rng.uniform(0, 0.1, n_rows),
-        "error": ""})
+        "max_developability_violation_deg": rng.uniform(0, 3, n_rows), "error": ""})
 
 
 def test_select_ranks_by_the_documented_score_and_is_deterministic():
@@ -134,7 +134,7 @@ def test_select_ranks_by_the_documented_score_and_is_deterministic():
     assert out.loc[mask, "rank"].sort_values().tolist() == list(range(1, int(mask.sum()) + 1))
     assert out.loc[~mask, "rank"].isna().all() and out.loc[out.design_id == want[0], "rank"].item() == 1
     assert "winner" in sel["explanation"] and "runner-up" in sel["explanation"]
-    assert sel["stability"]["perturbations"] == 12
+    assert sel["stability"]["perturbations"] == 2 * sum(s["weight"] > 0 for s in opts.score.values())   # each weight halved and doubled
     sel2, _ = select(df.sample(frac=1, random_state=1), opts, {})   # row order does not matter
     assert sel2["winner"] == sel["winner"] and sel2["runners_up"] == sel["runners_up"]
 
@@ -142,7 +142,7 @@ def test_select_ranks_by_the_documented_score_and_is_deterministic():
 def test_ties_go_to_the_lowest_design_id_and_missing_metrics_are_dropped():
     df = table(6).drop(columns=["surface_distance_mm", "protrusion_share"])
     df[["mean_length_violation_mm", "mean_developability_violation_deg", "twist_deg", "spike_excess",
-        "concave_share", "spacing_cv"]] = 0.1
+        "concave_share", "spacing_cv", "max_developability_violation_deg"]] = 0.1
     df["design_id"] = [9, 4, 7, 2, 8, 5]
     sel, _ = select(df, SweepOptions(), {})
     assert sel["winner"]["design_id"] == 2
@@ -154,7 +154,8 @@ def test_a_missing_value_counts_as_the_worst():
     df = table(8)
     df[["mean_length_violation_mm", "mean_developability_violation_deg"]] = 0.0
     best = int(df.assign(s=df.twist_deg).s.idxmin())
-    df.loc[:, ["spike_excess", "concave_share", "spacing_cv", "surface_distance_mm", "protrusion_share"]] = 0.1
+    df.loc[:, ["spike_excess", "concave_share", "spacing_cv", "surface_distance_mm", "protrusion_share",
+               "max_developability_violation_deg"]] = 0.1
     df.loc[best, "twist_deg"] = np.nan                       # the would-be winner lacks its twist
     sel, _ = select(df, SweepOptions(), {})
     assert sel["winner"]["design_id"] != best

@@ -238,6 +238,10 @@ properties:
             $ref: "#/$defs/score_term"
             default: {weight: 1, scale: 0.05}
             description: share of arm points outside the folded shell
+          max_developability_violation_deg:
+            $ref: "#/$defs/score_term"
+            default: {weight: 1, scale: 1}
+            description: "largest single-vertex defect beyond tol_F, deg: how far rigid panels fold away from the design"
           mean_length_violation_mm:
             $ref: "#/$defs/score_term"
             default: {weight: 0, scale: 0.5}
