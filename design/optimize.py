@@ -14,8 +14,10 @@ method whose local model keeps the hinges exact on the linearised lengths and
 angle sums (solved by a few semi-smooth Newton steps, Cholesky each), with the
 analytic Jacobian and the exact Hessian of the area term, vectorised over all
 rings and vertices.  Every iterate keeps each polygon around its ellipse
-(gaps in [GAP_MIN, pi - GAP_MARGIN], Eq. 10b as read in METHOD_NOTES §2): a step
-that would leave that set is refused and the damping raised.
+(gaps in [GAP_MIN, pi - GAP_MARGIN], Eq. 10b as read in METHOD_NOTES §2): the
+local model carries those bounds as stiff hinges, so a step slides along a
+bound where the optimum lies on it (two tangent points merging), and a step
+that would still leave the set is refused and the damping raised.
 
 The initial guess is the minimum-area polygon of every ellipse (evenly spaced
 eccentric angles), each ring turned so that its vertices sit, in world polar
@@ -35,8 +37,10 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 
-from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, GAP_MODEL_MARGIN_RAD, GAP_MODEL_MIN_RAD, GAP_MODEL_WEIGHT, GAP_REACH_RAD, LENGTH_REACH, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR,
-                               MAX_INNER, PENALTY, START_AGAIN_DEG, START_AGAIN_MM, SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD)
+from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, GAP_MODEL_MARGIN_RAD, GAP_MODEL_MIN_RAD, GAP_MODEL_WEIGHT,
+                               GAP_REACH_RAD, LENGTH_REACH, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR, MAX_INNER,
+                               PENALTY, SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD, START_AGAIN_DEG,
+                               START_AGAIN_MM)
 from design import yoshimura as yo
 from pipeline.errors import InputError
 
@@ -52,9 +56,11 @@ class DesignOptions:
     like 1 deg); tol_length_mm: shortest allowed polygon side; tol_developability_deg:
     allowed |360 deg - sum of sector angles|; max_evaluations_per_cut: the
     evaluation budget of one start is this times ζ (the paper's 300 ζ);
-    starts: number of initial guesses (ring 0 turned by k/starts of a step),
-    the lowest cost wins.  One start takes about 20 ms; on the bundled arm four
-    starts bring a third more designs within the paper's filter.
+    starts: at most this many initial guesses (ring 0 turned by k/starts of a
+    step); another is tried only while the best result still exceeds a
+    tolerance by more than START_AGAIN_* (design/tolerances.py), and the lowest
+    cost wins.  One start takes about 20 ms; on 120 designs of the bundled arm's
+    grid, 1 start put 112 within the paper's filter, up to 4 starts 119.
     """
 
     polygon_degree: int = 5
