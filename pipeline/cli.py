@@ -66,17 +66,34 @@ def _available() -> dict[str, tuple[str, str]]:
     return out
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _chosen_stage(argv: list[str]) -> str | None:
+    """The stage named on the command line (the first word after the global options), or None."""
+    skip = False
+    for word in argv:
+        if skip:
+            skip = False
+        elif word == "--log":
+            skip = True                      # its value
+        elif not word.startswith("-"):
+            return word if word in STAGES else None
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The command line; only the stage that runs is imported (another stage's imports, e.g. Open3D,
+    cost seconds, and every sweep shard starts this command)."""
     parser = argparse.ArgumentParser(prog="orthosis", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"orthosis {__version__}")
     parser.add_argument("--log", default=None, help="also append log records to this file")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
+    chosen = _chosen_stage(sys.argv[1:] if argv is None else argv)
     for name, (module, help_text) in _available().items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        mod = importlib.import_module(module)
-        mod.add_arguments(p)
-        p.set_defaults(_module=mod)
+        if name == chosen:
+            mod = importlib.import_module(module)
+            mod.add_arguments(p)
+            p.set_defaults(_module=mod)
     return parser
 
 
@@ -94,7 +111,7 @@ def one_blas_thread():
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     configure(args.log, logging.DEBUG if args.verbose else logging.INFO)
     try:
