@@ -38,81 +38,25 @@ from design.yoshimura import topology
 BODY_BAND_MM = 3.0          # a cloud point farther than this outside the interpolated stack is not body
 RAY_ANGLE_RAD = 0.3718      # direction of the horizontal inside/outside ray (off every axis the tube favours)
 RAY_LIFT_MM = 1.2345e-5     # the ray runs this much above (or below) its point, off the planar rings' edges
-PAIR_CHUNK = 1 << 20        # point-triangle pairs evaluated at once (memory ~ 30 arrays of this many floats)
 FACE_SAMPLES = 4            # each face is sampled on a barycentric grid of this many steps per side (largest gap)
 RIM_EDGE_MARGIN_MM = 0.5    # beyond the closed sections a point counts where its foot lies this far inside a face
 
 
-# -- point-triangle geometry --------------------------------------------------------------------
-def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Closest points (M, 3) on triangles (a, b, c) (M, 3 each) to points p (M, 3) (Ericson, 5.1.5)."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
-    bp = p - b
-    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
-    cp = p - c
-    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = 1.0 / (va + vb + vc)
-        out = a + ab * (vb * denom)[:, None] + ac * (vc * denom)[:, None]           # interior
-        w_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        m = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-        out[m] = b[m] + w_bc[m, None] * (c[m] - b[m])
-        w_ac = d2 / (d2 - d6)
-        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        out[m] = a[m] + w_ac[m, None] * ac[m]
-        m = (d6 >= 0) & (d5 <= d6)
-        out[m] = c[m]
-        v_ab = d1 / (d1 - d3)
-        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        out[m] = a[m] + v_ab[m, None] * ab[m]
-        m = (d3 >= 0) & (d4 <= d3)
-        out[m] = b[m]
-        m = (d1 <= 0) & (d2 <= 0)
-        out[m] = a[m]
-    return out
-
-
+# -- point-triangle geometry (compiled: design._mesh_kernel; NumPy reference: design._mesh_reference) --
 def nearest_on_mesh(points_mm: np.ndarray, tri_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distance (N,) mm, nearest face (N,) and foot point (N, 3) of points (N, 3) on triangles (F, 3, 3).
 
-    Exact, with pruning: a face whose bounding sphere (centroid, farthest corner) lies farther from
-    a point than that point's distance to the face nearest in that bound cannot hold the nearest
-    point, so only the remaining (point, face) pairs are solved (in chunks of PAIR_CHUNK).
+    Exact (Ericson's closest point on a triangle, every face a point's nearest could lie on: those
+    whose bounding sphere is nearer than the best found so far); ties go to the lowest face.
     """
-    p = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
-    tri = np.asarray(tri_mm, dtype=np.float64).reshape(-1, 3, 3)
-    n, f = len(p), len(tri)
+    from design._mesh_kernel import nearest_on_triangles
+
+    p = np.ascontiguousarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    tri = np.ascontiguousarray(tri_mm, dtype=np.float64).reshape(-1, 3, 3)
+    n = len(p)
     dist, face, foot = np.empty(n), np.empty(n, dtype=np.int64), np.empty((n, 3))
-    if n == 0 or f == 0:
-        return dist, face, foot
-    centre = tri.mean(axis=1)
-    radius = np.linalg.norm(tri - centre[:, None], axis=2).max(axis=1)
-    c2 = (centre * centre).sum(axis=1)
-    step = max(1, PAIR_CHUNK // max(f, 1))
-    for s in range(0, n, step):
-        q = p[s:s + step]
-        k = len(q)
-        d2 = np.maximum((q * q).sum(axis=1)[:, None] + c2[None] - 2.0 * (q @ centre.T), 0.0)
-        lower = np.sqrt(d2) - radius[None]                                   # (k, F) bound below
-        first = np.argmin(lower, axis=1)
-        t0 = tri[first]
-        x0 = _closest_on_triangles(q, t0[:, 0], t0[:, 1], t0[:, 2])
-        d0 = np.linalg.norm(q - x0, axis=1)
-        pi, fi = np.nonzero(lower < d0[:, None])
-        t = tri[fi]
-        x = _closest_on_triangles(q[pi], t[:, 0], t[:, 1], t[:, 2])
-        full = np.full((k, f), np.inf)
-        full[pi, fi] = np.linalg.norm(q[pi] - x, axis=1)
-        full[np.arange(k), first] = d0
-        j = np.argmin(full, axis=1)                                          # ties: the lowest face
-        where = np.full((k, f), -1, dtype=np.int64)
-        where[pi, fi] = np.arange(len(pi))
-        w = where[np.arange(k), j]
-        dist[s:s + k] = full[np.arange(k), j]
-        face[s:s + k] = j
-        foot[s:s + k] = np.where((w >= 0)[:, None], x[np.maximum(w, 0)], x0)
+    if n and len(tri):
+        nearest_on_triangles(p, tri, dist, face, foot)
     return dist, face, foot
 
 
@@ -126,29 +70,15 @@ def _ray_heights(z_mm: np.ndarray, tri_mm: np.ndarray) -> np.ndarray:
 
 
 def _crossings(points_mm: np.ndarray, tri_mm: np.ndarray) -> np.ndarray:
-    """(N,) crossings of the horizontal ray (RAY_ANGLE_RAD from +x) from each point with the triangles.
+    """(N,) crossings of the horizontal ray (RAY_ANGLE_RAD from +x) from each point with the triangles
+    (Möller-Trumbore, design._mesh_kernel.ray_crossings)."""
+    from design._mesh_kernel import ray_crossings
 
-    Möller-Trumbore over every (point, triangle) pair, in chunks of PAIR_CHUNK pairs.
-    """
-    p = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
-    tri = np.asarray(tri_mm, dtype=np.float64).reshape(-1, 3, 3)
-    d = np.array([math.cos(RAY_ANGLE_RAD), math.sin(RAY_ANGLE_RAD), 0.0])
-    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    h = np.cross(d, e2)                                            # (F, 3)
-    det = np.einsum("ij,ij->i", e1, h)
-    ok = np.abs(det) > 1e-12
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    n, f = len(p), len(tri)
-    out = np.zeros(n, dtype=np.int64)
-    step = max(1, PAIR_CHUNK // max(f, 1))
-    for s in range(0, n, step):
-        q = p[s:s + step]
-        sv = q[:, None, :] - tri[None, :, 0]                       # (k, F, 3)
-        u = np.einsum("kfi,fi->kf", sv, h) * inv
-        qv = np.cross(sv, e1[None])
-        v = (qv @ d) * inv
-        t = np.einsum("kfi,fi->kf", qv, e2) * inv
-        out[s:s + len(q)] = np.count_nonzero(ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0), axis=1)
+    p = np.ascontiguousarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    tri = np.ascontiguousarray(tri_mm, dtype=np.float64).reshape(-1, 3, 3)
+    out = np.zeros(len(p), dtype=np.int64)
+    if len(p) and len(tri):
+        ray_crossings(p, tri, math.cos(RAY_ANGLE_RAD), math.sin(RAY_ANGLE_RAD), out)
     return out
 
 

@@ -298,12 +298,14 @@ def evaluate_designs(ellipses, specs: list[DesignSpec], opts: SweepOptions, prob
 
 
 def warm_kernels() -> float:
-    """Compile (or load from numba's cache) the sweep's kernels, design._lm_kernel and design._surface_kernel,
-    for the argument types the sweep and the design stage pass; returns the seconds it took.
+    """Compile (or load from numba's cache) the sweep's kernels, design._lm_kernel, design._surface_kernel
+    and design._mesh_kernel (the fit's point-to-tube queries), for the argument types the sweep and the
+    design stage pass; returns the seconds it took.
 
     A fresh clone compiles them once (tens of seconds of CPU; scripts/setup.sh calls this),
     later processes load them from design/__pycache__ in well under a second.
     """
+    from design import _mesh_kernel
     from design.ellipse_set import demo_forearm
     from design.optimize import DesignOptions, optimize_design
     from design.select import SurfaceProbe
@@ -314,4 +316,5 @@ def warm_kernels() -> float:
     z = rings.heights_mm
     pts = np.stack([np.zeros(3), np.zeros(3), np.linspace(z[0], z[-1], 5)[1:4]], axis=1)
     surface_metrics(SurfaceProbe(pts, 100), res.vertices_mm[None])
+    _mesh_kernel.warm()
     return time.perf_counter() - t0

@@ -86,13 +86,39 @@ def test_nearest_on_mesh_matches_every_pair():
     tri = tube_triangles(staggered_prism(30.0, 5, [0.0, 40.0, 70.0]))
     pts = np.random.default_rng(1).uniform(-40, 70, (500, 3))
     d, f, foot = nearest_on_mesh(pts, tri)
-    from design.fit import _closest_on_triangles
+    from design._mesh_reference import _closest_on_triangles
 
     P, T = np.repeat(pts, len(tri), 0), np.tile(tri, (len(pts), 1, 1))
     every = np.linalg.norm(P - _closest_on_triangles(P, T[:, 0], T[:, 1], T[:, 2]), axis=1).reshape(len(pts), -1)
     np.testing.assert_allclose(d, every.min(axis=1), atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(pts - foot, axis=1), d, atol=1e-12)
     assert np.all(inside_by_ray(np.array([[0.0, 0.0, 35.0]]), tri)) and not inside_by_ray(np.array([[50.0, 0, 35]]), tri)
+
+
+def test_compiled_mesh_queries_match_the_numpy_reference():
+    """design._mesh_kernel against design._mesh_reference on tilted, uneven tubes: the same nearest
+    distance (1e-12 mm), face and foot, and the same ray crossings for every point."""
+    from design._mesh_reference import _closest_on_triangles, crossings_numpy, nearest_on_mesh_numpy
+    from design.fit import _crossings
+
+    rng = np.random.default_rng(7)
+    for n, heights in ((5, [0.0, 40.0, 70.0]), (7, [0.0, 25.0, 60.0, 95.0, 120.0])):
+        V = staggered_prism(30.0, n, heights) + rng.normal(0.0, 2.0, (len(heights), n, 3))
+        tri = tube_triangles(V)
+        pts = rng.uniform([-45, -45, -10], [45, 45, heights[-1] + 10], (3000, 3))
+        d, f, foot = nearest_on_mesh(pts, tri)
+        d_ref, f_ref, foot_ref = nearest_on_mesh_numpy(pts, tri)
+        np.testing.assert_allclose(d, d_ref, rtol=0, atol=1e-12)
+        # the face may differ only at a tie (a foot on an edge or corner two faces share): then it is
+        # as near, and the foot the same point
+        t = tri[f]
+        on_face = np.linalg.norm(pts - _closest_on_triangles(pts, t[:, 0], t[:, 1], t[:, 2]), axis=1)
+        np.testing.assert_allclose(on_face, d_ref, rtol=0, atol=1e-12)
+        assert np.mean(f == f_ref) > 0.9
+        np.testing.assert_allclose(foot, foot_ref, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(_crossings(pts, tri), crossings_numpy(pts, tri))
+    empty = nearest_on_mesh(np.zeros((0, 3)), tri)
+    assert [a.shape for a in empty] == [(0,), (0,), (0, 3)]
 
 
 def test_offset_stack_and_the_body_band():
