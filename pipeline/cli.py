@@ -19,6 +19,7 @@ import argparse
 import importlib
 import importlib.util
 import logging
+import os
 import sys
 
 from pipeline import __version__
@@ -97,17 +98,32 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def one_blas_thread():
-    """Every stage runs its BLAS (NumPy's and SciPy's OpenBLAS) on one thread, whoever starts it
-    (Snakemake, a Slurm job, the studio, a shell): a BLAS with more threads sums in another order,
-    and a design would differ in its last digits.  threadpoolctl is the one mechanism for this
-    (environment variables act only before NumPy loads); the stages' parallel work runs in COLMAP,
-    Open3D and OpenCV, which have their own threads.  Returns threadpoolctl's limiter."""
-    import numpy  # noqa: F401  (the libraries are found once loaded)
-    import scipy.linalg  # noqa: F401
-    from threadpoolctl import threadpool_limits
+class one_blas_thread:
+    """Every stage runs its BLAS on one thread, whoever starts it (Snakemake, a Slurm job, the studio,
+    a shell): a BLAS with more threads sums in another order, and a result would differ in its last
+    digits.  Several OpenBLAS copies load into one process (NumPy's, SciPy's, and OpenCV's, whose
+    solvers use it), some only when a stage first imports them, so both mechanisms are needed:
+    threadpoolctl limits the copies already loaded, and OPENBLAS_NUM_THREADS (read by an OpenBLAS when
+    it loads) the ones loaded later.  The stages' parallel work runs in COLMAP, Open3D and OpenCV,
+    which have their own threads.  A context manager; on exit both come back as they were."""
 
-    return threadpool_limits(limits=1, user_api="blas")
+    def __enter__(self):
+        import numpy  # noqa: F401  (the libraries are found once loaded)
+        import scipy.linalg  # noqa: F401
+        from threadpoolctl import threadpool_limits
+
+        self._env = os.environ.get("OPENBLAS_NUM_THREADS")
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+        self._limits = threadpool_limits(limits=1, user_api="blas")
+        return self
+
+    def __exit__(self, *exc):
+        self._limits.restore_original_limits()    # main() may run in a longer-lived process (tests)
+        if self._env is None:
+            os.environ.pop("OPENBLAS_NUM_THREADS", None)
+        else:
+            os.environ["OPENBLAS_NUM_THREADS"] = self._env
+        return False
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,11 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     configure(args.log, logging.DEBUG if args.verbose else logging.INFO)
     try:
-        limits = one_blas_thread()
-        try:
+        with one_blas_thread():
             args._module.run(args)
-        finally:
-            limits.restore_original_limits()      # main() may run in a longer-lived process (tests)
     except InputError as exc:
         log_to_file_only(f"error: {exc}")
         print(f"error: {exc}", file=sys.stderr)
