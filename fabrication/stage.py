@@ -179,24 +179,14 @@ def _read_size_check(path: str | Path) -> dict | None:
 
 
 def read_points(path: str | Path, allow_empty: bool = False) -> np.ndarray:
-    """Cloud points (N, 3) world mm of a PLY.  trimesh's NumPy PLY reader first (importing Open3D costs
-    seconds), pipeline.io.read_points_ply (Open3D, any PLY) when it cannot read the file.
+    """Cloud points (N, 3) world mm of a PLY (pipeline.io.read_points_ply).
     allow_empty: a PLY of no points gives (0, 3) (the crop's thumb.ply without a thumb), not an error."""
-    import trimesh
+    from pipeline.io import read_points_ply
 
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: file not found (the point cloud)")
-    try:
-        loaded = trimesh.load(path, file_type="ply", process=False)
-        points = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
-    except Exception:  # noqa: BLE001 - any reader failure falls back to Open3D, which raises InputError
-        from pipeline.io import read_points_ply
-
-        return read_points_ply(path)["points"]
-    if len(points) == 0 and not allow_empty:
-        raise InputError(f"{path}: no points could be read (expected a PLY point cloud)")
-    return points
+    return read_points_ply(path, allow_empty=allow_empty)["points"]
 
 
 def _write_stl(path: Path, vertices_mm: np.ndarray, triangles: np.ndarray) -> None:

@@ -134,25 +134,86 @@ def write_points_ply(path: str | os.PathLike, points_mm: np.ndarray, colors: np.
             fh.write(rec.tobytes())
 
 
-def read_points_ply(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Read a PLY point cloud (any PLY Open3D reads) → {"points": (N,3) mm, "colors"?: (N,3) uint8}.
+# PLY scalar types (both spellings of the format) -> little-endian NumPy types
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "<i2", "int16": "<i2",
+              "ushort": "<u2", "uint16": "<u2", "int": "<i4", "int32": "<i4", "uint": "<u4", "uint32": "<u4",
+              "float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8"}
+_PLY_HEADER_MAX_BYTES = 1 << 16
 
-    Raises InputError naming the file when it is missing, unreadable or empty.
+
+def _read_binary_vertex_ply(path: Path) -> dict[str, np.ndarray] | None:
+    """The common case of read_points_ply without Open3D: a binary little-endian PLY whose only
+    element is ``vertex`` with scalar properties x, y, z (and optionally red, green, blue as uchar
+    and nx, ny, nz), as write_points_ply and COLMAP write them.  Returns None for anything else
+    (ASCII, big-endian, faces, list properties, float colours), which Open3D reads instead.
+    Importing Open3D costs about a second, and every sweep shard reads a cloud."""
+    with open(path, "rb") as fh:
+        head = fh.read(_PLY_HEADER_MAX_BYTES)
+    end = head.find(b"end_header\n")
+    if not head.startswith(b"ply\n") or end < 0:
+        return None
+    lines = head[:end].decode("ascii", errors="replace").splitlines()[1:]
+    fields, count, fmt_ok, other = [], None, False, False
+    for line in lines:
+        words = line.split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format":
+            fmt_ok = words[1:] == ["binary_little_endian", "1.0"]
+        elif words[0] == "element":
+            if count is not None or words[1] != "vertex" or len(words) != 3:
+                other = True
+            else:
+                count = int(words[2])
+        elif words[0] == "property" and len(words) == 3 and words[1] in _PLY_TYPES:
+            fields.append((words[2], _PLY_TYPES[words[1]]))
+        else:
+            other = True
+    names = [f for f, _ in fields]
+    if not fmt_ok or other or count is None or not {"x", "y", "z"} <= set(names) or len(set(names)) != len(names):
+        return None
+    dtype = np.dtype(fields)
+    body_start = end + len(b"end_header\n")
+    data = np.fromfile(path, dtype=dtype, count=count, offset=body_start)
+    if len(data) != count:
+        return None                         # truncated: Open3D's reader says what it can
+    out = {"points": np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float64)}
+    if {"red", "green", "blue"} <= set(names):
+        if any(dtype[c] != np.uint8 for c in ("red", "green", "blue")):
+            return None
+        out["colors"] = np.column_stack([data["red"], data["green"], data["blue"]])
+    if {"nx", "ny", "nz"} <= set(names):
+        out["normals"] = np.column_stack([data["nx"], data["ny"], data["nz"]]).astype(np.float64)
+    return out
+
+
+def read_points_ply(path: str | os.PathLike, allow_empty: bool = False) -> dict[str, np.ndarray]:
+    """Read a PLY point cloud (any PLY Open3D reads) → {"points": (N,3) mm, "colors"?: (N,3) uint8,
+    "normals"?: (N,3)}.
+
+    Binary little-endian vertex-only PLYs (what this project and COLMAP write) are read with NumPy
+    (:func:`_read_binary_vertex_ply`, the same values Open3D gives), every other PLY with Open3D.
+    Raises InputError naming the file when it is missing, unreadable or (unless allow_empty: then
+    points (0, 3), as the crop's thumb.ply without a thumb) empty.
     """
-    import open3d as o3d
-
     from pipeline.errors import InputError
 
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: file not found")
-    cloud = o3d.io.read_point_cloud(str(path))
-    points = np.asarray(cloud.points, dtype=np.float64)
-    if len(points) == 0:
+    try:
+        out = _read_binary_vertex_ply(path)
+    except (OSError, ValueError, TypeError, UnicodeError):
+        out = None                          # an odd header: Open3D's reader decides
+    if out is None:
+        import open3d as o3d
+
+        cloud = o3d.io.read_point_cloud(str(path))
+        out = {"points": np.asarray(cloud.points, dtype=np.float64).reshape(-1, 3)}
+        if cloud.has_colors():
+            out["colors"] = np.clip(np.round(np.asarray(cloud.colors) * 255), 0, 255).astype(np.uint8)
+        if cloud.has_normals():
+            out["normals"] = np.asarray(cloud.normals, dtype=np.float64)
+    if len(out["points"]) == 0 and not allow_empty:
         raise InputError(f"{path}: no points could be read (expected a PLY point cloud)")
-    out = {"points": points}
-    if cloud.has_colors():
-        out["colors"] = np.clip(np.round(np.asarray(cloud.colors) * 255), 0, 255).astype(np.uint8)
-    if cloud.has_normals():
-        out["normals"] = np.asarray(cloud.normals, dtype=np.float64)
     return out

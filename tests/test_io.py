@@ -40,6 +40,41 @@ def test_ply_round_trip_is_exact_and_deterministic(tmp_path):
     np.testing.assert_array_equal(back["colors"], colors)
 
 
+def test_ply_reader_gives_what_open3d_reads(tmp_path):
+    """The NumPy path (binary little-endian vertex PLYs) and the Open3D fallback (ASCII, faces)
+    against Open3D itself, the independent reader."""
+    import open3d as o3d
+
+    from pipeline.io import _read_binary_vertex_ply
+
+    rng = np.random.default_rng(1)
+    points = rng.normal(size=(300, 3)) * 50
+    normals = rng.normal(size=(300, 3))
+    colors = rng.integers(0, 256, size=(300, 3), dtype=np.uint8)
+    write_points_ply(tmp_path / "ours.ply", points, colors, normals)
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pc.colors = o3d.utility.Vector3dVector(colors / 255.0)
+    pc.normals = o3d.utility.Vector3dVector(normals)
+    o3d.io.write_point_cloud(str(tmp_path / "o3d_binary.ply"), pc, write_ascii=False)
+    o3d.io.write_point_cloud(str(tmp_path / "o3d_ascii.ply"), pc, write_ascii=True)
+    assert _read_binary_vertex_ply(tmp_path / "ours.ply") is not None
+    assert _read_binary_vertex_ply(tmp_path / "o3d_binary.ply") is not None
+    assert _read_binary_vertex_ply(tmp_path / "o3d_ascii.ply") is None          # Open3D reads it
+    for name in ("ours.ply", "o3d_binary.ply", "o3d_ascii.ply"):
+        ref = o3d.io.read_point_cloud(str(tmp_path / name))
+        back = read_points_ply(tmp_path / name)
+        np.testing.assert_array_equal(back["points"], np.asarray(ref.points))
+        np.testing.assert_array_equal(back["normals"], np.asarray(ref.normals))
+        np.testing.assert_array_equal(back["colors"], np.round(np.asarray(ref.colors) * 255).astype(np.uint8))
+    cut = (tmp_path / "ours.ply").read_bytes()
+    (tmp_path / "cut.ply").write_bytes(cut[: len(cut) // 2])
+    assert _read_binary_vertex_ply(tmp_path / "cut.ply") is None               # truncated: not read as fewer points
+    (tmp_path / "empty.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 0\n"
+                                         b"property float x\nproperty float y\nproperty float z\nend_header\n")
+    with pytest.raises(InputError, match="empty.ply: no points could be read"):
+        read_points_ply(tmp_path / "empty.ply")
+
+
 def test_missing_and_malformed_inputs_name_the_file(tmp_path):
     with pytest.raises(InputError, match="nothere.json: file not found"):
         read_json(tmp_path / "nothere.json")
