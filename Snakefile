@@ -52,6 +52,7 @@ rule all:
         rules.ellipses.output,
         rules.design.output,
         rules.sweep_gather.output,
+        rules.sweep_figures.output,
         rules.fabricate.output,
         rules.report_reconstruction.output,
         rules.report_ellipses.output,

@@ -515,7 +515,8 @@ def realised_fit_ok(checked: dict, opts: SweepOptions) -> bool:
 
 
 def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
-           realise: Callable[[int], dict] | None = None) -> tuple[dict[str, Any], pd.DataFrame]:
+           realise: Callable[[int], dict] | None = None,
+           plan: Callable[[list[int]], None] | None = None) -> tuple[dict[str, Any], pd.DataFrame]:
     """Filter, score and pick; returns (selected.json dict, df with the selection columns).
 
     df: one row per evaluated design (paper, geometry, fold-angle and, for the
@@ -534,6 +535,8 @@ def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
     sweep.max_crease_width_mm, whose arm stays within design.max_protrusion_mm of
     the inner face and whose mean gap is within CLEARANCE_REACH_MM of
     design.clearance_mm wins; the ones before it leave the filter.  None: no such check.
+    plan: called once, before the first realise call, with the ids realise may be asked for, in
+    the order it will be (so a caller can compute them ahead, in parallel: design.sweep_cli_gather).
     """
     df = with_crease_metrics(df, opts)
     paper = paper_filter_mask(df, opts)
@@ -562,6 +565,8 @@ def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
         order = rank(score, scorer.ids)
         if realise is not None:
             realised = {"checked": []}
+            if plan is not None:
+                plan([int(scorer.ids[p]) for p in order[:REALISED_CHECKS_MAX]])
             for p in order[:REALISED_CHECKS_MAX]:
                 k = int(scorer.ids[p])
                 folds = dict(realise(k))

@@ -1,10 +1,9 @@
-"""`orthosis sweep-gather`: shards -> designs.csv, filter, automatic selection, figures.
+"""`orthosis sweep-gather`: shards -> designs.csv, filter, automatic selection.
 
     orthosis sweep-gather --shards-csv results/{case}/sweep/shards/*.csv \
-        --ellipses results/{case}/ellipses.json [--cloud results/{case}/cropped.ply] \
+        --ellipses results/{case}/ellipses.json [--arm-cloud results/{case}/reconstruction/points.ply] \
         --options '<json as for sweep-shard>' --designs results/{case}/sweep/designs.csv \
-        --selected results/{case}/sweep/selected.json [--report results/{case}/sweep/report.json] \
-        [--fig-violations ... --fig-counts ... --fig-top ...]
+        --selected results/{case}/sweep/selected.json [--report results/{case}/sweep/report.json] [--workers 2]
 
 The shards carry every metric (surface metrics for the filtered designs when
 they were given the cloud), so the gather only checks, scores and ranks; it
@@ -13,32 +12,34 @@ fabrication keys, so changing them reruns only the gather) and checks the
 best-scored candidates' realised folded form, fitted to the arm as the design
 stage fits it (the options' fit keys, design.clearance_mm and
 design.max_protrusion_mm; --arm-cloud, else --cloud, is the arm, else the
-ellipse stack's surface), before naming the winner.  The
-pictured designs are rebuilt with the (deterministic) optimiser; --cloud puts
-the arm points in the picture.  The shards' per-design run times are summarised
-in --report and left out of designs.csv and selected.json, which depend on the
-input alone.
+ellipse stack's surface), before naming the winner; --workers processes compute
+those checks ahead (the same selection for any number).  The figures of the
+sweep are `orthosis sweep-figures` (design.sweep_cli_figures), a job of their
+own, so the design stage need not wait for them.  The shards' per-design run
+times are summarised in --report and left out of designs.csv and selected.json,
+which depend on the input alone.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shards-csv", nargs="+", required=True, help="all shard CSVs of the sweep")
     parser.add_argument("--ellipses", required=True, help="ellipses.json the shards were computed from")
-    parser.add_argument("--cloud", default=None, help="cropped arm cloud (PLY), shown in --fig-top")
+    parser.add_argument("--cloud", default=None, help="cropped arm cloud (PLY): the arm of the realised check when "
+                        "--arm-cloud is not given")
     parser.add_argument("--arm-cloud", default=None, help="the cloud the realised check fits each candidate to, as "
                         "the design stage does (reconstruction/points.ply; default --cloud, else the ellipse stack)")
     parser.add_argument("--options", default="{}", help="the same JSON the shards were given")
     parser.add_argument("--designs", required=True, help="designs.csv to write (one row per design)")
     parser.add_argument("--selected", required=True, help="selected.json to write (winner, runners-up, why)")
+    parser.add_argument("--workers", type=int, default=1, help="processes for the realised checks of the best-scored "
+                        "candidates (computed ahead in rank order; the same selection for any number)")
     parser.add_argument("--report", default=None, help="report.json to write: run-time summary of the shards")
-    parser.add_argument("--fig-violations", default=None, help="PNG: mean length vs developability violation (Fig. 8c)")
-    parser.add_argument("--fig-counts", default=None, help="PNG: designs per number of cuts before/after the filter (Fig. 8d)")
-    parser.add_argument("--fig-top", default=None, help="PNG: the winner and runners-up around the arm")
 
 
 def realised_fit(ellipses, spec, opts, arm) -> dict:
@@ -58,6 +59,49 @@ def realised_fit(ellipses, spec, opts, arm) -> dict:
     return out
 
 
+_REALISE = None      # the forked workers' realised check (set before the pool forks)
+
+
+def _realise_in_worker(k: int) -> dict:
+    return _REALISE(k)
+
+
+class AheadRealiser:
+    """select()'s realise callback, computed ahead: once select plans the candidates (rank order),
+    ``workers`` forked processes compute the next ones while the current one is awaited.  Each
+    check is a pure function of its design, so the selection is the same for any number of workers;
+    checks computed ahead and never asked for (after the winner) are dropped.  workers <= 1: in
+    this process, one at a time."""
+
+    def __init__(self, realise: Callable[[int], dict], workers: int):
+        self.realise, self.workers = realise, max(1, int(workers))
+        self.pool, self.order, self.pending = None, [], {}
+
+    def plan(self, ids: list[int]) -> None:
+        global _REALISE
+        self.order = list(ids)
+        if self.workers > 1 and len(self.order) > 1:
+            import multiprocessing
+
+            _REALISE = self.realise          # fork: the workers inherit the arm and the ellipses, nothing pickled
+            self.pool = multiprocessing.get_context("fork").Pool(min(self.workers, len(self.order)))
+
+    def __call__(self, k: int) -> dict:
+        if self.pool is None:
+            return self.realise(k)
+        pos = self.order.index(k)
+        for j in self.order[pos:pos + self.workers]:        # this one and the next workers - 1 in flight
+            if j not in self.pending:
+                self.pending[j] = self.pool.apply_async(_realise_in_worker, (j,))
+        return self.pending.pop(k).get()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.terminate()                 # checks ahead of the winner are not needed
+            self.pool.join()
+            self.pool = None
+
+
 def runtime_summary(runtime_s, gather_s: float) -> dict:
     """Run-time facts of a sweep (seconds of wall time per design, as the shards measured them)."""
     import numpy as np
@@ -73,9 +117,9 @@ def runtime_summary(runtime_s, gather_s: float) -> dict:
 
 def run(args: argparse.Namespace) -> None:
     from design.ellipse_set import EllipseSet
-    from design.select import SurfaceProbe, select
+    from design.select import select
     from design.fit import Arm
-    from design.sweep import design_options, gather_tables, write_table
+    from design.sweep import gather_tables, write_table
     from design.sweep_cli import parse_options
     from design.sweep_grid import SweepGrid
     from pipeline.io import read_points_ply, write_json
@@ -87,12 +131,16 @@ def run(args: argparse.Namespace) -> None:
     grid = SweepGrid(ellipses.heights_mm, opts)
     t0 = time.perf_counter()
     df = gather_tables(args.shards_csv, grid)
-    cloud = read_points_ply(args.cloud)["points"] if args.cloud else None
-    arm_cloud = read_points_ply(args.arm_cloud)["points"] if args.arm_cloud else cloud
+    arm_ply = args.arm_cloud or args.cloud
+    arm_cloud = read_points_ply(arm_ply)["points"] if arm_ply else None
     arm = Arm.from_stack(ellipses) if arm_cloud is None else Arm.from_cloud(arm_cloud, ellipses)
     # the best-scored candidates are checked on their realised folded form, fitted to the arm
     # (what the design stage writes)
-    selected, df = select(df, opts, grid.counts(), realise=lambda k: realised_fit(ellipses, grid.design(k), opts, arm))
+    realiser = AheadRealiser(lambda k: realised_fit(ellipses, grid.design(k), opts, arm), args.workers)
+    try:
+        selected, df = select(df, opts, grid.counts(), realise=realiser, plan=realiser.plan)
+    finally:
+        realiser.close()
     for c in selected.get("realised_check", {}).get("checked", []):
         log.info("realised form of design %d: largest valley %.1f deg, mountain %.1f deg -> creases up to %.2f mm "
                  "(margin %.2f at sweep.max_crease_width_mm); fitted: mean gap %.2f mm, largest gap %.1f mm, "
@@ -114,33 +162,3 @@ def run(args: argparse.Namespace) -> None:
     log.info("winner: %s", "none" if w is None else
              f"design {w['design_id']} zeta={w['zeta']} n={w['polygon_degree']} S={w['heights_mm']} "
              f"w={w['weights']} score={w['score']:.4f}")
-
-    from design import sweep_figures as figs
-
-    if args.fig_violations:
-        figs.plot_violations(df, opts, args.fig_violations)
-    if args.fig_counts:
-        figs.plot_counts(selected["counts"], args.fig_counts)
-    if args.fig_top:
-        from design.optimize import optimize_design
-
-        recs = ([w] if w else []) + selected["runners_up"]
-        verts = []
-        for r in recs:
-            spec = grid.design(r["design_id"])
-            S = ellipses.take(list(spec.subset_idx))
-            if r.get("solution"):          # the winner: the build the realised check accepted, not optimised again
-                import numpy as np
-
-                from design.fit import offset_stack
-                from design.yoshimura import polygon_vertices
-
-                sol = r["solution"]
-                stack = S if sol["offset_mm"] == 0.0 else offset_stack(S, sol["offset_mm"])
-                verts.append(polygon_vertices(np.asarray(sol["phi_rad"], dtype=np.float64), stack))
-            else:
-                verts.append(optimize_design(S, design_options(spec, opts)).vertices_mm)
-        points = None
-        if cloud is not None:
-            points = SurfaceProbe(cloud, opts.surface_max_points).points
-        figs.plot_top(recs, verts, points, args.fig_top)

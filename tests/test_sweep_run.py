@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -33,9 +34,12 @@ def swept(tmp_path_factory):
         shards.append(out)
     figs = {k: d / f"{k}.png" for k in ("violations", "counts", "top")}
     gather = ["sweep-gather", "--shards-csv", *map(str, shards), "--ellipses", str(ellipses), "--cloud", str(cloud),
-              "--options", opts, "--designs", str(d / "designs.csv"), "--selected", str(d / "selected.json"),
-              "--fig-violations", str(figs["violations"]), "--fig-counts", str(figs["counts"]), "--fig-top", str(figs["top"])]
+              "--options", opts, "--designs", str(d / "designs.csv"), "--selected", str(d / "selected.json")]
     assert main(gather) == 0
+    assert main(["sweep-figures", "--designs", str(d / "designs.csv"), "--selected", str(d / "selected.json"),
+                 "--ellipses", str(ellipses), "--cloud", str(cloud), "--options", opts,
+                 "--fig-violations", str(figs["violations"]), "--fig-counts", str(figs["counts"]),
+                 "--fig-top", str(figs["top"])]) == 0
     return {"dir": d, "ellipses": ellipses, "cloud": cloud, "shards": shards, "opts": opts, "gather": gather, "figs": figs}
 
 
@@ -78,13 +82,14 @@ def test_shards_and_selection_are_deterministic(swept, tmp_path):
     args = list(swept["gather"])
     args[args.index("--selected") + 1] = str(sel)
     args[args.index("--designs") + 1] = str(tmp_path / "designs.csv")
-    assert main(args[: args.index("--fig-violations")]) == 0
-    first, second = (json.loads(p.read_text()) for p in (swept["dir"] / "selected.json", sel))
-    assert first["winner"] == second["winner"] and first["runners_up"] == second["runners_up"]
+    # the realised checks on two forked workers, computed ahead: the same files, byte for byte
+    assert main(args + ["--workers", "2"]) == 0
+    assert sel.read_bytes() == (swept["dir"] / "selected.json").read_bytes()
+    assert (tmp_path / "designs.csv").read_bytes() == (swept["dir"] / "designs.csv").read_bytes()
 
 
 def test_gather_rejects_incomplete_or_foreign_shards(swept, tmp_path, capsys):
-    args = list(swept["gather"][: swept["gather"].index("--fig-violations")])
+    args = list(swept["gather"])
     i = args.index("--shards-csv")
     missing = args[: i + 1] + [str(swept["shards"][0]), str(swept["shards"][1])] + args[i + 4:]
     missing[missing.index("--designs") + 1] = str(tmp_path / "d.csv")
@@ -116,7 +121,8 @@ def test_rules_run_locally_with_the_default_profile(tmp_path):
     common = ["-s", "tests/slurm/Snakefile", "--directory", str(tmp_path), "--configfile", str(cfg)]
     dry = _snakemake(common + ["-n", "--workflow-profile", "profiles/slurm"])   # the Slurm profile parses
     assert dry.returncode == 0, dry.stderr[-2000:]
-    assert "sweep_shard         2" in dry.stdout
+    assert re.search(r"^sweep_shard\s+2$", dry.stdout, re.M), dry.stdout
+    assert re.search(r"^sweep_figures\s+1$", dry.stdout, re.M), dry.stdout
     run = _snakemake(common + ["--workflow-profile", "profiles/default"])
     assert run.returncode == 0, run.stderr[-3000:]
     sel = json.loads((tmp_path / "results/sweep_demo/sweep/selected.json").read_text())

@@ -87,6 +87,32 @@ rule sweep_gather:
         designs=f"{SWEEP_DIR}/designs.csv",
         selected=f"{SWEEP_DIR}/selected.json",
         run_report=f"{SWEEP_DIR}/report.json",
+    params:
+        options=SWEEP_GATHER_OPTIONS,
+    benchmark:
+        benchmark_tsv("sweep_gather")
+    log:
+        f"logs/{CASE}/sweep_gather.log",
+    # the realised checks of the best-scored candidates run ahead on the cores the shards left
+    threads: 2
+    resources:
+        mem_mb=3072,
+        runtime=30,
+    shell:
+        "orthosis --log {log} sweep-gather --shards-csv {input.shards} --ellipses {input.ellipses} --cloud {input.cloud}"
+        " --arm-cloud {input.arm} --workers {threads}"
+        " --options '{params.options}' --designs {output.designs} --selected {output.selected}"
+        " --report {output.run_report}"
+
+
+# The sweep's figures, a job beside the design stage (which needs only selected.json).
+rule sweep_figures:
+    input:
+        designs=f"{SWEEP_DIR}/designs.csv",
+        selected=f"{SWEEP_DIR}/selected.json",
+        ellipses=f"results/{CASE}/ellipses.json",
+        cloud=f"results/{CASE}/cropped.ply",
+    output:
         violations=report(
             f"{SWEEP_DIR}/violations.png",
             caption="../../report/sweep_violations.rst",
@@ -104,16 +130,13 @@ rule sweep_gather:
         ),
     params:
         options=SWEEP_GATHER_OPTIONS,
-    benchmark:
-        benchmark_tsv("sweep_gather")
     log:
-        f"logs/{CASE}/sweep_gather.log",
+        f"logs/{CASE}/sweep_figures.log",
     threads: 1
     resources:
-        mem_mb=2048,
-        runtime=30,
+        mem_mb=1024,
+        runtime=10,
     shell:
-        "orthosis --log {log} sweep-gather --shards-csv {input.shards} --ellipses {input.ellipses} --cloud {input.cloud}"
-        " --arm-cloud {input.arm}"
-        " --options '{params.options}' --designs {output.designs} --selected {output.selected}"
-        " --report {output.run_report} --fig-violations {output.violations} --fig-counts {output.counts} --fig-top {output.top}"
+        "orthosis --log {log} sweep-figures --designs {input.designs} --selected {input.selected}"
+        " --ellipses {input.ellipses} --cloud {input.cloud} --options '{params.options}'"
+        " --fig-violations {output.violations} --fig-counts {output.counts} --fig-top {output.top}"
