@@ -4,8 +4,8 @@
         --options '<json: config sweep section + design.tol_length_mm, tol_developability_deg>' \
         [--cloud results/{case}/cropped.ply] --out results/{case}/sweep/shards/3.csv
 
-Shard i holds the designs k (canonical grid order) with k mod shards == i;
-all of them run in this one process.  With --cloud, the designs that pass
+Shard i holds the designs k = s P + j (canonical grid order; subset s, place j in it) with
+(s + j) mod shards == i; all of them run in this one process.  With --cloud, the designs that pass
 the filter also get the surface metrics.  The CSV is written atomically.
 """
 

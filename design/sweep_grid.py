@@ -9,9 +9,12 @@ paper's count (docs/method.md §4).
 
 Canonical order (design id k = 0, 1, ...): by zeta ascending, then subset
 lexicographically (by index into E, i.e. by height), then n ascending, then w
-in config order.  Shard i of N holds the designs with k mod N == i: the grid
-is sorted by zeta, so contiguous blocks would give one shard all the cheap
-8-cut designs and another the 6-cut bulk; striding interleaves them.
+in config order.  Shard i of N holds the designs with (s + j) mod N == i, s the
+design's subset and j its place in it (k = s P + j, P designs per subset): the grid is sorted by zeta, so
+contiguous blocks would give one shard all the cheap 8-cut designs and another
+the 6-cut bulk, and plain striding (k mod N) would give every even shard of an
+even N one weight pair and every odd shard the other (whose designs take longer);
+the shift by s interleaves zeta, n and w alike, for any N.
 
 Sweep-wide tolerances live here, in one place (the optimiser's own live in
 :mod:`design`).
@@ -286,11 +289,13 @@ class SweepGrid:
                           int(self.polygon_degrees[i_n]), self.weights[i_w])
 
     def shard_ids(self, shard: int, shards: int | None = None) -> np.ndarray:
-        """Design ids (p,) of shard ``shard`` of ``shards``: k mod shards == shard, k < n_evaluated."""
+        """Design ids (p,) ascending of shard ``shard`` of ``shards``: (s + j) mod shards == shard for
+        k = s P + j (P designs per subset), k < n_evaluated (the module docstring says why)."""
         shards = self.options.shards if shards is None else shards
         if not (shards >= 1 and 0 <= shard < shards):
             raise InputError(f"--shard {shard} --shards {shards}: expected 0 <= shard < shards")
-        return np.arange(shard, self.n_evaluated, shards, dtype=np.int64)
+        k = np.arange(self.n_evaluated, dtype=np.int64)
+        return k[(k // self._per_subset + k % self._per_subset) % shards == shard]
 
     def counts(self) -> dict[str, Any]:
         """Subsets and designs per zeta (the whole grid, not limited)."""

@@ -54,11 +54,18 @@ def test_canonical_order_and_design_lookup():
         grid.design(grid.n_designs)
 
 
-def test_shards_partition_the_grid_by_k_mod_shards():
+def test_shards_partition_the_grid_and_mix_its_parameters():
     grid = SweepGrid(E_HEIGHTS, SweepOptions(limit=1000))
     parts = [grid.shard_ids(i, 7) for i in range(7)]
     assert np.array_equal(np.sort(np.concatenate(parts)), np.arange(1000))
-    assert all(np.all(p % 7 == i) for i, p in enumerate(parts))
+    assert max(map(len, parts)) - min(map(len, parts)) <= 6          # at most one subset's designs apart
+    # every shard of an even count holds both weight pairs and every n, half and a third each
+    for shards in (2, 4, 8):
+        for i in range(shards):
+            specs = [grid.design(int(k)) for k in grid.shard_ids(i, shards)]
+            w_share = np.mean([s.weights == grid.weights[0] for s in specs])
+            n_share = np.mean([s.polygon_degree == grid.polygon_degrees[0] for s in specs])
+            assert abs(w_share - 0.5) < 0.05 and abs(n_share - 1 / 3) < 0.05, (shards, i, w_share, n_share)
     assert len(SweepGrid(E_HEIGHTS, SweepOptions(limit=3)).shard_ids(5, 8)) == 0   # an empty shard is fine
     with pytest.raises(InputError):
         grid.shard_ids(7, 7)
