@@ -14,8 +14,9 @@ two values:
   cloud does not depend on the crop and is done once, before the timed edits; its time is
   printed apart.
 
-Median and p95 per edit.  Baseline, in the same process on the same states: what a cut height
-change cost before the studio, the design stage run again (design.stage.run_design, the
+Median and p95 per edit, and beside them the server's own share (edit received -> geometry sent, from
+the status line; the rest is the page: typing, websocket, drawing).  Baseline, in the same process on
+the same states: what a cut height change cost before the studio, the design stage run again (design.stage.run_design, the
 workflow's design rule without Snakemake's start-up); ratio = baseline median / ours median.
 With ``--no-browser`` (or without chromium/playwright) the latency is measured in the server
 (edit -> geometry sent), not on the page; the script says which.
@@ -47,6 +48,17 @@ TARGET_S = {"cut height": 1.0, "n": 1.0, "weights": 1.0, "crop": 3.0}
 def p95(xs: list[float]) -> float:
     xs = sorted(xs)
     return xs[min(len(xs) - 1, int(round(0.95 * (len(xs) - 1))))]
+
+
+SERVER_S: list[float] = []      # per timed edit: the server's own edit -> geometry sent (its status line)
+
+
+def server_ms(status: str) -> None:
+    """Record the server's time of a drawn revision (the status line ends '· <ms> ms' for a preview)."""
+    import re
+
+    m = re.search(r"· (\d+) ms", status)
+    SERVER_S.append(float(m.group(1)) / 1e3 if m else float("nan"))
 
 
 def scan_case(folder: Path) -> Path:
@@ -88,12 +100,12 @@ class PageDriver:
     def status(self) -> str:
         return self.page.locator("xpath=//strong[normalize-space()='status:']/..").first.inner_text()
 
-    def wait_drawn(self, rev: int, timeout_s: float = 60.0) -> None:
+    def wait_drawn(self, rev: int, timeout_s: float = 60.0) -> str:
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end:
             text = self.status()
             if f"revision {rev} · preview" in text or f"revision {rev} · exact" in text:
-                return
+                return text
             if f"revision {rev} · not drawn" in text:
                 raise RuntimeError(f"revision {rev} was refused: {self.st.message_md.content}")
             self.page.wait_for_timeout(5)
@@ -105,7 +117,7 @@ class PageDriver:
         self.field(label).fill(value)
         if enter:
             self.field(label).press("Enter")
-        self.wait_drawn(rev)
+        server_ms(self.wait_drawn(rev))
         return time.perf_counter() - t0
 
     def close(self):
@@ -140,6 +152,7 @@ class ServerDriver:
         rev = st.rev
         while f"revision {rev} ·" not in st.status_md.content:
             time.sleep(0.002)
+        server_ms(st.status_md.content)
         return time.perf_counter() - t0
 
     def close(self):
@@ -194,14 +207,20 @@ def main() -> int:
     base0 = float(s0.crop["base_mm"])
     crops = [f"{base0 - (k + 1):g}" for k in range(args.repeats)]     # each a new crop (whole mm: the field's step)
     times: dict[str, list[float]] = {}
+    server: dict[str, list[float]] = {}
     for name, (label, values, enter) in plans.items():
         driver.edit(label, values[0], enter)          # one untimed edit first (imports, caches): a change
+        SERVER_S.clear()
         times[name] = [driver.edit(label, values[(k + 1) % 2], enter) for k in range(args.repeats)]
-        print(f"{name}: {', '.join(f'{t:.3f}' for t in times[name])} s", flush=True)
+        server[name] = list(SERVER_S)
+        print(f"{name}: {', '.join(f'{t:.3f}' for t in times[name])} s (server: "
+              f"{', '.join(f'{t:.3f}' for t in server[name])} s)", flush=True)
     if isinstance(driver, PageDriver):          # the Crop folder starts closed
         driver.page.get_by_text("Crop", exact=True).first.click()
         driver.page.wait_for_timeout(300)
+    SERVER_S.clear()
     times["crop"] = [driver.edit("base (mm)", v, True) for v in crops]
+    server["crop"] = list(SERVER_S)
     driver.edit("base (mm)", f"{base0:g}", True)
 
     # baseline: the design stage rerun for the same cut height change
@@ -224,13 +243,15 @@ def main() -> int:
     print(f"\nlatency {where}, {args.repeats} edits each; load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; "
           f"nproc {os.cpu_count()}")
     print(f"cleaning the cloud once for crop edits: {t_clean:.2f} s")
-    print(f"{'edit':<12} {'median s':>9} {'p95 s':>7} {'target s':>9}  ok")
+    print(f"{'edit':<12} {'median s':>9} {'p95 s':>7} {'target s':>9}  ok   server median / p95 s")
     ok = True
     for name, xs in times.items():
         med, q = statistics.median(xs), p95(xs)
         good = med <= TARGET_S[name] and q <= TARGET_S[name]
         ok &= good
-        print(f"{name:<12} {med:9.3f} {q:7.3f} {TARGET_S[name]:9.1f}  {'yes' if good else 'NO'}")
+        sv = [t for t in server[name] if t == t]
+        sv_text = f"{statistics.median(sv):.3f} / {p95(sv):.3f}" if sv else "-"
+        print(f"{name:<12} {med:9.3f} {q:7.3f} {TARGET_S[name]:9.1f}  {'yes' if good else 'NO ':<3}  {sv_text}")
     bmed = statistics.median(base_t)
     print(f"\nbaseline (design stage rerun for a cut height change, {len(base_t)} runs): median {bmed:.2f} s; "
           f"ratio baseline / ours (cut height) {bmed / statistics.median(times['cut height']):.0f}x")

@@ -31,6 +31,7 @@ from pipeline.log import get_logger
 from studio.case import Case
 from studio.exact import Runner, Stopped, build_design, build_print, print_files
 from studio.live import FAB_KEYS, Live, Shown, State, config_for, exact_shown, initial_state, validated
+from studio.scene import SceneNodes
 
 log = get_logger("studio")
 MM = 1e-3                 # scene units are metres
@@ -132,6 +133,7 @@ class Studio:
         self._ready = threading.Event()
         self._stopping = False
         self._syncing = False
+        self.nodes = SceneNodes(self.server.scene)
         self._build_gui_skeleton()
         threading.Thread(target=self._guarded, args=(self._load,), daemon=True, name="studio-load").start()
 
@@ -557,38 +559,40 @@ class Studio:
         from reconstruction.crop import crop_mask
         from reconstruction.options import CropOptions
 
-        sc = self.server.scene
+        nodes = self.nodes
         pts = self.live.points
         rng = np.random.default_rng(0)
         sel = np.sort(rng.choice(len(pts), min(CLOUD_POINTS, len(pts)), replace=False))
         p = pts[sel]
         keep = crop_mask(p, CropOptions.from_dict(state.crop))
         colors = np.where(keep[:, None], np.array([120, 130, 150]), np.array([230, 120, 110])).astype(np.uint8)
-        sc.add_point_cloud("/case/cloud", points=(p * MM).astype(np.float32), colors=colors, point_size=0.0012)
-        c = state.crop
-        zb = float(c["base_mm"])
-        lo, hi = p.min(axis=0), p.max(axis=0)
-        mid = 0.5 * (lo + hi)
-        V, F = plane_quad([mid[0], mid[1], zb], [0, 0, 1.0], float(max(hi[0] - lo[0], hi[1] - lo[1])) + 40)
-        sc.add_mesh_simple("/case/crop/base", V, F, color=(90, 90, 90), opacity=0.25, side="double")
-        colours = [(40, 120, 220), (220, 140, 40), (150, 60, 200)]
-        for k, pl in enumerate(c["planes"]):
-            V, F = plane_quad(pl["point_mm"], pl["normal"])
-            sc.add_mesh_simple(f"/case/crop/{pl['name']}", V, F, color=colours[k % 3], opacity=0.3, side="double")
-            sc.add_label(f"/case/crop/{pl['name']}_label", pl["name"], position=np.asarray(pl["point_mm"]) * MM)
-        self._draw_handles(state)
-        marks = (self.live.landmarks or {}).get("landmarks", {})
-        named = {"wrist": marks.get("wrist", {}).get("point_mm"), "palm": marks.get("palm", {}).get("point_mm"),
-                 "base": marks.get("base", {}).get("point_mm"), "thumb root": marks.get("thumb", {}).get("root_mm"),
-                 "thumb tip": marks.get("thumb", {}).get("tip_mm"), "finger tip": marks.get("fingers", {}).get("tip_mm")}
-        for name, q in named.items():
-            if q is None:
-                continue
-            slug = name.replace(" ", "_")
-            sc.add_icosphere(f"/case/landmarks/{slug}", radius=0.004, color=(20, 20, 20),
-                             position=np.asarray(q, dtype=float) * MM)
-            sc.add_label(f"/case/landmarks/{slug}_label", name, position=np.asarray(q, dtype=float) * MM + 0.006)
-        sc.add_line_segments("/case/ellipses", ellipse_segments(stack.E), colors=(230, 130, 40), thickness=0.0006)
+        with self.server.atomic():
+            nodes.points("/case/cloud", p * MM, colors, point_size=0.0012)
+            c = state.crop
+            zb = float(c["base_mm"])
+            lo, hi = p.min(axis=0), p.max(axis=0)
+            mid = 0.5 * (lo + hi)
+            V, F = plane_quad([mid[0], mid[1], zb], [0, 0, 1.0], float(max(hi[0] - lo[0], hi[1] - lo[1])) + 40)
+            nodes.mesh("/case/crop/base", V, F, color=(90, 90, 90), opacity=0.25, side="double")
+            colours = [(40, 120, 220), (220, 140, 40), (150, 60, 200)]
+            for k, pl in enumerate(c["planes"]):
+                V, F = plane_quad(pl["point_mm"], pl["normal"])
+                nodes.mesh(f"/case/crop/{pl['name']}", V, F, color=colours[k % 3], opacity=0.3, side="double")
+                nodes.label(f"/case/crop/{pl['name']}_label", pl["name"], np.asarray(pl["point_mm"]) * MM)
+            self._draw_handles(state)
+            marks = (self.live.landmarks or {}).get("landmarks", {})
+            named = {"wrist": marks.get("wrist", {}).get("point_mm"), "palm": marks.get("palm", {}).get("point_mm"),
+                     "base": marks.get("base", {}).get("point_mm"), "thumb root": marks.get("thumb", {}).get("root_mm"),
+                     "thumb tip": marks.get("thumb", {}).get("tip_mm"),
+                     "finger tip": marks.get("fingers", {}).get("tip_mm")}
+            for name, q in named.items():
+                if q is None:
+                    continue
+                slug = name.replace(" ", "_")
+                nodes.sphere(f"/case/landmarks/{slug}", np.asarray(q, dtype=float) * MM, radius=0.004,
+                             color=(20, 20, 20))
+                nodes.label(f"/case/landmarks/{slug}_label", name, np.asarray(q, dtype=float) * MM + 0.006)
+            nodes.segments("/case/ellipses", ellipse_segments(stack.E), (230, 130, 40), thickness=0.0006)
         self.stack = stack
 
     def _draw_handles(self, state: State) -> None:
@@ -621,33 +625,34 @@ class Studio:
         """The folded design on the arm, its flat crease pattern beside it, cut ellipses bold."""
         from design.yoshimura import folded_mesh
 
-        sc = self.server.scene
+        nodes = self.nodes
         V, F = folded_mesh(shown.vertices_mm)
-        sc.add_mesh_simple("/design/folded", (V * MM).astype(np.float32), F.astype(np.int32), color=(120, 180, 230),
-                           opacity=0.45, side="double")
         crease = shown.assignment != "B"
         col = margin_colors(shown.margin)
         seg = shown.folded_mm[shown.edges] * MM
         seg_col = np.where(crease[:, None], 1, 0)[:, :, None] * col[:, None, :] + np.where(
             crease[:, None], 0, 1)[:, :, None] * np.array([30, 30, 30])[None, None, :]
-        sc.add_line_segments("/design/creases", seg.astype(np.float32),
-                             colors=np.repeat(seg_col, 2, axis=1).astype(np.uint8), thickness=0.0012)
+        seg_col = np.repeat(seg_col, 2, axis=1)
         # the flat pattern beside the arm, in the x-z plane: x along the circumference, z along the arm
         pts = self.live.points
         x0 = float(np.percentile(pts[:, 0], 99.5)) + FLAT_GAP_MM
         z0 = float(shown.vertices_mm[0, :, 2].min())
         flat3 = np.column_stack([x0 + shown.flat_mm[:, 0], np.zeros(len(shown.flat_mm)), z0 + shown.flat_mm[:, 1]])
-        sc.add_mesh_simple("/design/flat_sheet", (flat3 * MM).astype(np.float32), shown.faces.astype(np.int32),
-                           color=(235, 235, 228), opacity=0.9, side="double")
         fseg = flat3[shown.edges] * MM - np.array([0.0, 0.0005, 0.0])
-        sc.add_line_segments("/design/flat_creases", fseg.astype(np.float32),
-                             colors=np.repeat(seg_col, 2, axis=1).astype(np.uint8), thickness=0.0012)
-        sc.add_label("/design/flat_label", "flat crease pattern (creases by fold-check margin)",
-                     position=np.array([x0, 0.0, z0 + float(shown.flat_mm[:, 1].max()) + 15.0]) * MM)
         try:
-            idx = stack.E.index_of(state.heights_mm)
-            sc.add_line_segments("/design/cuts", ellipse_segments(stack.E, idx), colors=(200, 30, 30),
-                                 thickness=0.0015)
+            cuts = ellipse_segments(stack.E, stack.E.index_of(state.heights_mm))
         except InputError:
-            pass
+            cuts = None
+        with self.server.atomic():              # one redraw on the page, not six
+            nodes.mesh("/design/folded", V * MM, F, color=(120, 180, 230), opacity=0.45, side="double")
+            nodes.segments("/design/creases", seg, seg_col, thickness=0.0012)
+            nodes.mesh("/design/flat_sheet", flat3 * MM, shown.faces, color=(235, 235, 228), opacity=0.9,
+                       side="double")
+            nodes.segments("/design/flat_creases", fseg, seg_col, thickness=0.0012)
+            nodes.label("/design/flat_label", "flat crease pattern (creases by fold-check margin)",
+                        np.array([x0, 0.0, z0 + float(shown.flat_mm[:, 1].max()) + 15.0]) * MM)
+            if cuts is None:
+                nodes.hide("/design/cuts")
+            else:
+                nodes.segments("/design/cuts", cuts, (200, 30, 30), thickness=0.0015)
         self._shown_key = state.key()
