@@ -6,7 +6,9 @@ chromium: the page loads, the design is drawn; a cut height typed in changes the
 the page (the design's digest and the canvas pixels); Save writes a config; Print offers
 orthosis.3mf for download.  Then the workflow (Snakemake) rebuilds from the saved config the
 same design.json, crease pattern and 3MF, byte for byte.  Bad edits leave a message on the page
-and a server that still answers.  The page requests nothing outside 127.0.0.1.
+and a server that still answers.  The crop's base plane dragged with the mouse (its handle,
+found on the canvas from the camera the test sets) moves the crop by the distance dragged.  The
+page requests nothing outside 127.0.0.1.
 
 Skips when chromium is missing (``bash scripts/install_chromium.sh``) or playwright is not
 installed (``make setup``).  Playwright's own browsers are never downloaded: it drives the
@@ -243,3 +245,61 @@ def test_studio_survives_bad_edits_with_a_message(studio, page):
     _field(pg, "cut heights (mm)").fill(good)
     m = _wait_status(pg, r"revision (\d+) · (preview|exact)", 60)
     assert int(m.group(1)) == st.rev                      # the server still answers: the newest edit is drawn
+
+
+def _screen_point(camera, canvas: dict, point_m) -> tuple[float, float]:
+    """Page pixel (x, y) of a scene point (m) seen by the client's camera (perspective, vertical fov)."""
+    c, look, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up_direction))
+    fwd = (look - c) / np.linalg.norm(look - c)
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, fwd)
+    d = np.asarray(point_m, dtype=float) - c
+    t = np.tan(camera.fov / 2.0) * (d @ fwd)
+    ndc_x, ndc_y = (d @ right) / (t * camera.aspect), (d @ true_up) / t
+    return (canvas["x"] + (0.5 + 0.5 * ndc_x) * canvas["width"],
+            canvas["y"] + (0.5 - 0.5 * ndc_y) * canvas["height"])
+
+
+@pytest.mark.slow
+def test_dragging_the_base_plane_in_chromium_moves_the_crop(studio, page):
+    """The crop's base handle dragged with the mouse: the crop follows the drag, new ellipses, redrawn."""
+    st, _, _ = studio
+    pg = page
+    pg.get_by_text("Crop", exact=True).first.click()
+    _field(pg, "drag the planes").check()
+    pg.wait_for_timeout(1000)
+    client = next(iter(st.server.get_clients().values()))
+    base_mm = float(st.state.crop["base_mm"])
+    z = base_mm * 1e-3
+    camera = client.camera                       # side view of the base handle, level with it
+    camera.up_direction = (0.0, 0.0, 1.0)
+    camera.position = (0.0, -0.45, z)
+    camera.look_at = (0.0, 0.0, z)
+    pg.wait_for_timeout(1500)
+    canvas = pg.locator("canvas").first.bounding_box()
+    # grab the handle's z arrow (0.05 m long: studio.app) at 60 % of its length, drag it 10 mm down
+    grab = _screen_point(camera, canvas, (0.0, 0.0, z + 0.03))
+    drop = _screen_point(camera, canvas, (0.0, 0.0, z + 0.02))
+    rev = st.rev
+    pg.mouse.move(*grab)
+    pg.mouse.down()
+    for k in range(1, 11):
+        pg.mouse.move(grab[0] + (drop[0] - grab[0]) * k / 10, grab[1] + (drop[1] - grab[1]) * k / 10)
+        pg.wait_for_timeout(50)
+    pg.mouse.up()
+    t_end = time.monotonic() + 30
+    while st.rev == rev and time.monotonic() < t_end:
+        time.sleep(0.1)
+    assert st.rev > rev, "the drag did not reach the server"
+    moved = float(st.state.crop["base_mm"])
+    assert abs(moved - (base_mm - 10.0)) < 2.0, (base_mm, moved)
+    assert st.state.crop_edited
+    t_end = time.monotonic() + 120            # new ellipses for the new crop, then the redraw
+    m = _wait_status(pg, r"revision (\d+) · (preview|exact)", 120)
+    while int(m.group(1)) < rev + 1 and time.monotonic() < t_end:
+        pg.wait_for_timeout(200)
+        m = _wait_status(pg, r"revision (\d+) · (preview|exact)", 120)
+    assert int(m.group(1)) >= rev + 1, _status(pg)
+    assert abs(float(_field(pg, "base (mm)").input_value()) - moved) < 0.51    # the typed field follows
+    assert "error" not in st.message_md.content.lower(), st.message_md.content
