@@ -19,7 +19,9 @@ the status line; the rest is the page: typing, websocket, drawing).  Baseline, i
 the same states: what a cut height change cost before the studio, the design stage run again (design.stage.run_design, the
 workflow's design rule without Snakemake's start-up); ratio = baseline median / ours median.
 With ``--no-browser`` (or without chromium/playwright) the latency is measured in the server
-(edit -> geometry sent), not on the page; the script says which.
+(edit -> geometry sent), not on the page; the script says which.  Without a GPU chromium draws
+with SwiftShader and paces its frames to a virtual display: most of the page's share is that
+pacing (``--chromium-arg=--disable-frame-rate-limit`` lifts it; docs/studio.md has both figures).
 
     .venv/bin/python bench/bench_studio.py                        # bundled arm mesh as a scan, temp folder
     .venv/bin/python bench/bench_studio.py --config configs/config.yaml --workdir .   # a finished run
@@ -82,13 +84,13 @@ def chromium() -> str | None:
 class PageDriver:
     """Edits typed into the page; the time until the status line shows the revision drawn."""
 
-    def __init__(self, st, exe: str):
+    def __init__(self, st, exe: str, extra_args: tuple[str, ...] = ()):
         from playwright.sync_api import sync_playwright
 
         self.st = st
         self._pw = sync_playwright().start()
         self.browser = self._pw.chromium.launch(executable_path=exe, args=[
-            "--no-sandbox", "--disable-dev-shm-usage", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
+            "--no-sandbox", "--disable-dev-shm-usage", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", *extra_args])
         self.page = self.browser.new_page(viewport={"width": 1400, "height": 900})
         self.page.goto(st.url)
         self.wait_drawn(self.st.rev, 600)
@@ -167,6 +169,8 @@ def main() -> int:
     ap.add_argument("--baseline-repeats", type=int, default=3)
     ap.add_argument("--no-browser", action="store_true", help="time in the server, without chromium")
     ap.add_argument("--port", type=int, default=8099)
+    ap.add_argument("--chromium-arg", action="append", default=[], metavar="FLAG",
+                    help="an extra chromium flag (repeatable), e.g. --chromium-arg=--disable-frame-rate-limit")
     args = ap.parse_args()
 
     from studio.app import Studio
@@ -188,8 +192,9 @@ def main() -> int:
         import playwright  # noqa: F401
     except ImportError:
         exe = None
-    driver = PageDriver(st, exe) if exe else ServerDriver(st)
-    where = "on the page (chromium, Playwright)" if exe else "in the server (no browser)"
+    driver = PageDriver(st, exe, tuple(args.chromium_arg)) if exe else ServerDriver(st)
+    where = (f"on the page (chromium, Playwright{', ' + ' '.join(args.chromium_arg) if args.chromium_arg else ''})"
+             if exe else "in the server (no browser)")
     t_clean = time.perf_counter()
     st.live.cleaned()
     t_clean = time.perf_counter() - t_clean
