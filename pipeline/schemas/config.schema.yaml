@@ -292,7 +292,7 @@ properties:
           panel beside it, and the smallest panels of the grid on a forearm (inradius about 7 mm)
           then keep an 8 mm circle (a 5 mm closure hole with its 1.5 mm margin) and a third of
           their area, typical ones (about 10 mm) half (docs/selection.md)
-      shards: {type: integer, minimum: 1, default: 8, description: "jobs the grid is split into (design k goes to shard k mod shards)"}
+      shards: {type: integer, minimum: 1, default: 8, description: "jobs the grid is split into (design j of subset s goes to shard (s + j) mod shards, so every shard mixes the grid's ζ, n and w)"}
       limit:
         type: [integer, "null"]
         minimum: 1
