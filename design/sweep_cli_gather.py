@@ -60,6 +60,7 @@ def realised_fit(ellipses, spec, opts, arm) -> dict:
 
 
 _REALISE = None      # the forked workers' realised check (set before the pool forks)
+REALISE_TIMEOUT_S = 900.0     # one check takes seconds; a worker killed from outside never answers
 
 
 def _realise_in_worker(k: int) -> dict:
@@ -93,7 +94,14 @@ class AheadRealiser:
         for j in self.order[pos:pos + self.workers]:        # this one and the next workers - 1 in flight
             if j not in self.pending:
                 self.pending[j] = self.pool.apply_async(_realise_in_worker, (j,))
-        return self.pending.pop(k).get()
+        import multiprocessing
+
+        try:
+            return self.pending.pop(k).get(timeout=REALISE_TIMEOUT_S)
+        except multiprocessing.TimeoutError:
+            raise RuntimeError(f"sweep-gather: the realised check of design {k} gave no answer within "
+                               f"{REALISE_TIMEOUT_S:g} s (a worker killed, e.g. out of memory?); rerun with "
+                               "--workers 1") from None
 
     def close(self) -> None:
         if self.pool is not None:
