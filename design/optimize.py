@@ -41,7 +41,6 @@ from functools import lru_cache
 from types import SimpleNamespace
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv
 
 from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, GAP_MODEL_MARGIN_RAD, GAP_MODEL_MIN_RAD, GAP_MODEL_WEIGHT,
                                GAP_REACH_RAD, LENGTH_REACH, LM_LAMBDA0, LM_LAMBDA_MAX, LM_STALL_FACTOR, MAX_INNER,
@@ -418,6 +417,8 @@ class _Model:
 
     def _newton(self, Hd: np.ndarray, warm):
         """Semi-smooth Newton from s = 0 (or from the active rows ``warm``) -> (s, first step, active rows)."""
+        from scipy.linalg.lapack import dposv as _dposv     # the reference solver's; not loaded by the compiled path
+
         R, c = self.R, self.c
         s = first = None
         prev = None

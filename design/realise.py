@@ -21,8 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.sparse import csr_matrix
 
 from design.tolerances import REALISE_BUDGET_MARGIN, REALISE_GAUGE_WEIGHT, REALISE_MAX_NFEV, REALISE_PENALTIES
 
@@ -54,6 +52,9 @@ def realise(designed_mm: np.ndarray, flat0_mm: np.ndarray, flat_edges: np.ndarra
     of each flat vertex.  Returns the designed form itself when flat0 is
     already within the budget.
     """
+    from scipy.optimize import least_squares      # here, not at import: the sweep shards never call this
+    from scipy.sparse import csr_matrix
+
     P = np.asarray(designed_mm, dtype=np.float64)
     F0 = np.asarray(flat0_mm, dtype=np.float64)
     folded_edges = vertex_folded[flat_edges]

@@ -109,8 +109,7 @@ class one_blas_thread:
     which have their own threads.  A context manager; on exit both come back as they were."""
 
     def __enter__(self):
-        import numpy  # noqa: F401  (the libraries are found once loaded)
-        import scipy.linalg  # noqa: F401
+        import numpy  # noqa: F401  (its OpenBLAS is found once loaded)
         from threadpoolctl import threadpool_limits
 
         self._env = os.environ.get("OPENBLAS_NUM_THREADS")
