@@ -28,6 +28,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from design._phase_kernel import MAX_TERMS, best_phases
 from design.tolerances import PENALTY, START_AGAIN_DEG, START_AGAIN_MM
 
 RAD2DEG = 180.0 / math.pi
@@ -108,8 +109,12 @@ def settled(batch: RingBatch, X: np.ndarray) -> np.ndarray:
 
 
 # -- initial guess ---------------------------------------------------------------
-def initial_guess(batch: RingBatch, phase0_rad: float = 0.0) -> np.ndarray:
-    """design.optimize.initial_guess for every design of the batch: phi (B, ζ, n) rad (the same numbers)."""
+def initial_guess(batch: RingBatch, phase0_rad: float = 0.0, compiled: bool = True) -> np.ndarray:
+    """design.optimize.initial_guess for every design of the batch: phi (B, ζ, n) rad (the same numbers).
+
+    compiled: the phase search in design._phase_kernel (for n < 8; the same numbers as the
+    NumPy search, which False forces).
+    """
     from design.optimize import _PHASE_SAMPLES
 
     n, zeta, B = batch.n, batch.zeta, batch.B
@@ -130,11 +135,19 @@ def initial_guess(batch: RingBatch, phase0_rad: float = 0.0) -> np.ndarray:
             keys, inv = np.unique(np.stack([a[:, c], b[:, c], th[:, c]], axis=1), axis=0, return_inverse=True)
         else:
             keys, inv = np.stack([a[:, c], b[:, c], th[:, c]], axis=1), rows
-        ang = (keys[:, 2, None, None] + np.arctan2(keys[:, 1, None, None] * sm, keys[:, 0, None, None] * cm))[inv.ravel()]
-        diff = np.mod(ang - (prev + np.pi / n)[:, None, :] + np.pi, 2.0 * np.pi) - np.pi
-        k = np.argmin((diff * diff).sum(axis=2), axis=1)
+        ang_keys = keys[:, 2, None, None] + np.arctan2(keys[:, 1, None, None] * sm, keys[:, 0, None, None] * cm)
+        inv = inv.ravel()
+        if compiled and n <= MAX_TERMS and np.isfinite(ang_keys).all() and np.isfinite(prev).all():
+            # the compiled search: the same numbers as the NumPy lines below, without the
+            # (B, K, n) temporaries and with early exits (design._phase_kernel)
+            k = np.empty(B, dtype=np.int64)
+            best_phases(ang_keys, inv.astype(np.int64), np.ascontiguousarray(prev), np.pi / n, 2.0 * np.pi, np.pi, k)
+        else:
+            ang = ang_keys[inv]
+            diff = np.mod(ang - (prev + np.pi / n)[:, None, :] + np.pi, 2.0 * np.pi) - np.pi
+            k = np.argmin((diff * diff).sum(axis=2), axis=1)
         phases[:, c] = cand[k]
-        prev = ang[rows, k]
+        prev = ang_keys[inv, k]
     return phases[:, :, None] + 2.0 * np.pi * np.arange(n)[None, None, :] / n
 
 

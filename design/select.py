@@ -31,13 +31,18 @@ ties broken by design id: deterministic for identical inputs.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, TYPE_CHECKING
 from collections.abc import Callable
 
 import numpy as np
-import pandas as pd
 
 from design.sweep_grid import CONCAVE_TOL_DEG, SCORE_DECIMALS, SURFACE_BAND_MM, SURFACE_VOXEL_MM, SweepOptions
+from pipeline.lazy import LazyModule
+
+if TYPE_CHECKING:
+    import pandas as pd
+else:
+    pd = LazyModule("pandas")    # the shards never touch it (about 0.3 s of start-up each)
 
 ORIENTATION_FLATTENING = 0.10   # 1 - b/a above which an ellipse's orientation is trusted fully;
                                 # a near-circle's theta is fitting noise, not arm rotation

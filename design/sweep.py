@@ -23,14 +23,20 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from design.select import GEOMETRY_METRICS, SURFACE_METRICS, SurfaceProbe, geometry_metrics
 from design.unfold import crease_fold_angles_deg
 from design.sweep_grid import DesignSpec, SweepGrid, SweepOptions
 from pipeline.log import get_logger, progress
+from pipeline.lazy import LazyModule
+
+if TYPE_CHECKING:
+    import pandas as pd
+else:
+    pd = LazyModule("pandas")    # the shards never touch it (about 0.3 s of start-up each)
 
 log = get_logger("sweep")
 
@@ -130,9 +136,9 @@ def evaluate_design(ellipses, spec: DesignSpec, opts: SweepOptions, probe: Surfa
     return row
 
 
-def run_shard(ellipses, opts: SweepOptions, shard: int, shards: int | None = None,
-              cloud_mm: np.ndarray | None = None, ids: np.ndarray | None = None, batched: bool = True) -> pd.DataFrame:
-    """Evaluate shard ``shard`` of ``shards`` (or the given design ids) -> table (SHARD_COLUMNS).
+def shard_rows(ellipses, opts: SweepOptions, shard: int, shards: int | None = None,
+               cloud_mm: np.ndarray | None = None, ids: np.ndarray | None = None, batched: bool = True) -> list[dict]:
+    """Evaluate shard ``shard`` of ``shards`` (or the given design ids) -> one row (SHARD_COLUMNS) per design.
 
     cloud_mm: (N, 3) cropped arm cloud, mm, for the surface metrics (None: left empty).
     batched: the shard's designs of each (ζ, n) solved together (design.sweep_batch, the
@@ -161,20 +167,89 @@ def run_shard(ellipses, opts: SweepOptions, shard: int, shards: int | None = Non
     else:
         rows = [evaluate_design(ellipses, grid.design(int(k)), opts, probe)
                 for k in progress(ids, len(ids), f"shard {shard}", log, every_s=10.0)]
-    df = pd.DataFrame(rows, columns=list(SHARD_COLUMNS))
     dt = time.perf_counter() - t0
     log.info("shard %d: %d designs in %.1f s (%.1f ms each), %d pass the filter, %d failed",
-             shard, len(df), dt, 1e3 * dt / max(len(df), 1), int(df["passes_filter"].sum()),
-             int((df["error"] != "").sum()))
-    return df
+             shard, len(rows), dt, 1e3 * dt / max(len(rows), 1), sum(bool(r["passes_filter"]) for r in rows),
+             sum(r["error"] != "" for r in rows))
+    return rows
+
+
+def run_shard(*args, **kwargs) -> pd.DataFrame:
+    """:func:`shard_rows` as a table (SHARD_COLUMNS); the same arguments."""
+    return pd.DataFrame(shard_rows(*args, **kwargs), columns=list(SHARD_COLUMNS))
 
 
 def write_table(df: pd.DataFrame, path: str | Path) -> None:
-    """Write a sweep table as CSV atomically (shortest round-trip floats)."""
+    """Write a sweep table as CSV atomically (shortest round-trip floats): byte for byte
+    ``df.to_csv(path, index=False)``, about 1.5 times as fast for the column types a sweep table
+    has (float64, int64, bool, nullable Int64/boolean, strings; pandas itself writes any other)."""
     from pipeline.io import atomic_path
 
+    cells = [_series_cells(df[c]) for c in df.columns]
     with atomic_path(path) as tmp:
-        df.to_csv(tmp, index=False)
+        if any(c is None for c in cells) or not df.columns.map(lambda c: isinstance(c, str)).all():
+            df.to_csv(tmp, index=False)
+        else:
+            _write_cells(tmp, list(df.columns), cells)
+
+
+def _series_cells(s: pd.Series) -> list[str] | None:
+    """One column's cells as pandas' to_csv writes them (None: a dtype left to pandas)."""
+    dt = s.dtype
+    if dt == np.float64:
+        return ["" if v != v else repr(v) for v in s.tolist()]          # v != v: NaN
+    if dt in (np.int64, np.bool_):
+        return [str(v) for v in s.tolist()]
+    if str(dt) in ("Int64", "boolean", "object", "str", "string"):
+        out = []
+        for v in s.astype(object).tolist():
+            if v is None or v is pd.NA or (isinstance(v, float) and v != v):
+                out.append("")
+            elif isinstance(v, (str, bool, int)):
+                out.append(str(v))
+            else:
+                return None
+        return out
+    return None
+
+
+def _write_cells(path: str | Path, columns: list[str], cells: list[list[str]]) -> None:
+    import csv
+
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        out = csv.writer(fh, lineterminator="\n")          # pandas' dialect: QUOTE_MINIMAL, '\n'
+        out.writerow(columns)
+        out.writerows(zip(*cells))
+
+
+def _column_cells(values: list) -> list[str]:
+    """One column's CSV cells as pandas' DataFrame(rows).to_csv(index=False) writes them.
+
+    pandas gives a column of ints (no bools) int64, of numbers float64 (ints then written as
+    floats, NaN empty), of bools bool, anything else object (str() of each, NaN empty).
+    Floats are Python's shortest round-trip repr, as pandas writes them.
+    """
+    kinds = {"b" if issubclass(t, (bool, np.bool_)) else "i" if issubclass(t, (int, np.integer))
+             else "f" if issubclass(t, (float, np.floating)) else "o" for t in {type(v) for v in values}}
+    if kinds == {"b"}:
+        return [str(bool(v)) for v in values]
+    if kinds == {"i"}:
+        return [str(int(v)) for v in values]
+    if kinds and kinds <= {"i", "f"}:
+        return ["" if v != v else repr(float(v)) for v in values]          # v != v: NaN
+    return ["" if isinstance(v, (float, np.floating)) and v != v else str(bool(v)) if isinstance(v, (bool, np.bool_))
+            else repr(float(v)) if isinstance(v, (float, np.floating)) else str(v) for v in values]
+
+
+def write_rows(rows: list[dict], columns, path: str | Path) -> None:
+    """Write rows (dicts with every key of ``columns``) as a CSV atomically, byte for byte what
+    :func:`write_table` writes for ``pd.DataFrame(rows, columns=columns)``, without pandas (a
+    shard process then never imports it)."""
+    from pipeline.io import atomic_path
+
+    cells = [_column_cells([r[c] for r in rows]) for c in columns]
+    with atomic_path(path) as tmp:
+        _write_cells(tmp, list(columns), cells)
 
 
 def read_table(path: str | Path) -> pd.DataFrame:

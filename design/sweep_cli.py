@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> None:
     from design.ellipse_set import EllipseSet
-    from design.sweep import limit_blas_threads, run_shard, write_table
+    from design.sweep import SHARD_COLUMNS, limit_blas_threads, shard_rows, write_rows
     from pipeline.log import get_logger
 
     # a shard is a one-core job: threaded BLAS only contends with the other shards
@@ -53,5 +53,4 @@ def run(args: argparse.Namespace) -> None:
         from pipeline.io import read_points_ply
 
         cloud = read_points_ply(args.cloud)["points"]
-    df = run_shard(ellipses, opts, args.shard, shards, cloud_mm=cloud)
-    write_table(df, args.out)
+    write_rows(shard_rows(ellipses, opts, args.shard, shards, cloud_mm=cloud), SHARD_COLUMNS, args.out)

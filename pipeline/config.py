@@ -132,8 +132,9 @@ def _schema_error_line(error, section: str = "") -> str:
 
 @functools.lru_cache(maxsize=1)
 def config_schema() -> dict:
-    """The parsed config schema (shared: do not modify it)."""
-    return yaml.safe_load(SCHEMA_PATH.read_text())
+    """The parsed config schema (shared: do not modify it).  libyaml's safe loader where PyYAML has it
+    (the same data; every process that reads a default parses this file)."""
+    return yaml.load(SCHEMA_PATH.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
 
 
 def _with_defaults(validator_class):

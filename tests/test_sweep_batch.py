@@ -22,7 +22,7 @@ import pytest
 
 from design.ellipse_set import EllipseSet, demo_forearm
 from design.select import SurfaceProbe, select
-from design.sweep import SHARD_COLUMNS, evaluate_design, run_shard
+from design.sweep import SHARD_COLUMNS, evaluate_design, run_shard, write_rows, write_table
 from design.sweep_batch import BATCH_DESIGNS, evaluate_designs
 from design.sweep_grid import SweepGrid, SweepOptions
 
@@ -65,7 +65,7 @@ def arm(request):
     specs = [grid.design(int(k)) for k in ids]
     rows = evaluate_designs(ellipses, specs, opts, probe)
     return {"name": request.param, "ellipses": ellipses, "opts": opts, "grid": grid, "probe": probe, "specs": specs,
-            "batched": pd.DataFrame(rows, columns=list(SHARD_COLUMNS))}
+            "rows": rows, "batched": pd.DataFrame(rows, columns=list(SHARD_COLUMNS))}
 
 
 def _same(a: pd.DataFrame, b: pd.DataFrame) -> list[str]:
@@ -187,3 +187,47 @@ def test_compiled_kernels_are_deterministic_fresh_or_cached(tmp_path):
                                      check=True, timeout=600).stdout)
     assert fresh == cached == here
     assert all(r["evals"] > 3 for r in fresh)
+
+
+def test_shard_csv_writer_writes_what_pandas_writes(arm, tmp_path):
+    """write_rows (the shard's CSV writer, no pandas) against pandas' to_csv of the same rows, byte for byte:
+    the real rows, and rows with a failed design (NaN metrics and flags: pandas then writes the
+    int columns as floats), an error text with a comma and quotes, and infinities."""
+    rows = [dict(r) for r in arm["rows"][:40]]
+    failed = dict(rows[1], error='ValueError: rings 2, 3 "overlap"', passes_filter=False)
+    failed.update({c: float("nan") for c in ("converged", "n_evaluations", "objective", "twist_deg")})
+    odd = dict(rows[2], spike_mm=float("inf"), min_side_mm=-0.0, objective_mm4=1e-300, twist_deg=np.float64(1e16))
+    for case in (rows, rows + [failed, odd]):
+        write_rows(case, SHARD_COLUMNS, tmp_path / "ours.csv")
+        write_table(pd.DataFrame(case, columns=list(SHARD_COLUMNS)), tmp_path / "pandas.csv")
+        assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
+
+
+def test_a_shard_process_never_imports_pandas():
+    """The shard's modules load pandas only when a function needs it (the gather's; ~0.3 s a process)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, design.sweep, design.sweep_batch, design.sweep_cli, design.optimize_batch; "
+            "from design.sweep import shard_rows, write_rows; print('pandas' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_table_writer_writes_what_pandas_writes(tmp_path):
+    """write_table's own writer against DataFrame.to_csv for every column type of a gathered table
+    (NaN, infinities, -0.0, nullable Int64 and boolean with NA, strings with commas, quotes and
+    newlines) and a column type it leaves to pandas (datetimes)."""
+    df = pd.DataFrame({
+        "design_id": np.arange(5, dtype=np.int64),
+        "score": [0.1, float("nan"), float("inf"), -0.0, 1e-300],
+        "passes_filter": [True, False, True, True, False],
+        "converged": pd.array([True, pd.NA, False, True, True], dtype="boolean"),
+        "rank": pd.array([1, pd.NA, 2, pd.NA, 3], dtype="Int64"),
+        "heights_mm": ["30.0;60.0", "30.0;90.0", "", "1,2", 'say "x"'],
+        "error": ["", "ValueError: a, b", "", "line\nbreak", ""],
+    })
+    for frame in (df, df.assign(when=pd.to_datetime(["2026-01-01"] * 5))):
+        write_table(frame, tmp_path / "ours.csv")
+        frame.to_csv(tmp_path / "pandas.csv", index=False)
+        assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
