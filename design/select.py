@@ -204,7 +204,15 @@ class SurfaceProbe:
         if voxel_mm > 0 and len(pts):
             # mean point per occupied voxel, voxels in lexicographic (z, y, x) key order
             keys = np.floor(pts / voxel_mm).astype(np.int64)
-            _, inv, cnt = np.unique(keys[:, ::-1], axis=0, return_inverse=True, return_counts=True)
+            keys -= keys.min(axis=0)
+            span = keys.max(axis=0) + 1
+            if float(span[0]) * float(span[1]) * float(span[2]) < 2.0 ** 62:
+                # one int64 per voxel, ordered as the (z, y, x) rows: np.unique of rows sorts
+                # them lexicographically, ten times slower than of a 1-D key
+                flat = (keys[:, 2] * span[1] + keys[:, 1]) * span[0] + keys[:, 0]
+                _, inv, cnt = np.unique(flat, return_inverse=True, return_counts=True)
+            else:
+                _, inv, cnt = np.unique(keys[:, ::-1], axis=0, return_inverse=True, return_counts=True)
             inv = inv.ravel()
             pts = np.stack([np.bincount(inv, pts[:, k]) for k in range(3)], axis=1) / cnt[:, None]
         order = np.lexsort((pts[:, 1], pts[:, 0], pts[:, 2]))

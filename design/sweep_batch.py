@@ -208,9 +208,23 @@ def surface_metrics(probe, P: np.ndarray) -> list[dict]:
         dist = np.empty((len(idx), len(sel)), dtype=np.float32)
         inside = np.empty((len(idx), len(sel)), dtype=bool)
         section_metrics_many(np.ascontiguousarray(P[idx], dtype=np.float32), np.ascontiguousarray(sel), dist, inside)
-        for j, i in enumerate(idx):
-            out[i] = probe._summary(dist[j].astype(np.float64), ~inside[j])
+        for i, rec in zip(idx, _summaries(dist.astype(np.float64), ~inside)):
+            out[i] = rec
     return out
+
+
+def _summaries(dist: np.ndarray, outside: np.ndarray) -> list[dict]:
+    """SurfaceProbe._summary of every row of dist (G, p) float64 mm, outside (G, p) bool, p > 0, over
+    arrays: NumPy sums each contiguous row pairwise as it sums a 1-D array, a bool mean counts
+    exactly and a max is exact, so the numbers are _summary's to the bit."""
+    mean = dist.mean(axis=1)
+    share = outside.mean(axis=1)
+    any_out = outside.any(axis=1)
+    worst = np.where(outside, dist, -np.inf).max(axis=1)
+    p = dist.shape[1]
+    return [{"surface_distance_mm": float(m), "protrusion_share": float(s),
+             "protrusion_max_mm": float(w) if a else 0.0, "surface_points": int(p)}
+            for m, s, w, a in zip(mean.tolist(), share.tolist(), worst.tolist(), any_out.tolist())]
 
 
 # -- rows --------------------------------------------------------------------------------

@@ -231,3 +231,13 @@ def test_table_writer_writes_what_pandas_writes(tmp_path):
         write_table(frame, tmp_path / "ours.csv")
         frame.to_csv(tmp_path / "pandas.csv", index=False)
         assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
+
+
+@pytest.mark.parametrize("p", [1, 7, 8, 129, 4119, 9000, 20000])
+def test_batched_surface_summaries_are_the_per_design_ones_to_the_bit(p):
+    from design.sweep_batch import _summaries
+
+    rng = np.random.default_rng(p)
+    dist = (rng.gamma(2.0, 3.0, (6, p)) * 10.0 ** rng.integers(-3, 3, (6, p))).astype(np.float32).astype(np.float64)
+    outside = rng.random((6, p)) < np.array([0.0, 0.01, 0.3, 0.5, 0.9, 1.0])[:, None]
+    assert _summaries(dist, outside) == [SurfaceProbe._summary(dist[j].copy(), outside[j].copy()) for j in range(6)]

@@ -317,3 +317,17 @@ def test_realised_check_drops_a_fitted_form_that_presses_or_misses_the_clearance
     assert not out.loc[out.design_id.isin(order[:2]), "passes_filter"].any()
     assert "2 better-scored design(s) were dropped because their fitted form presses into the arm" in sel["explanation"]
     assert "no arm point lies more than 0.40 mm outside its inner face (allowed 0.5 mm)" in sel["explanation"]
+
+
+def test_surface_probe_voxels_are_the_row_unique_voxels():
+    """SurfaceProbe's 1-D voxel keys give the voxel means np.unique(rows) gives, in the same order."""
+    from design.select import SURFACE_VOXEL_MM, SurfaceProbe
+
+    rng = np.random.default_rng(5)
+    pts = rng.normal(0.0, 40.0, (30000, 3)) + np.array([-10.0, 5.0, 120.0])
+    keys = np.floor(pts / SURFACE_VOXEL_MM).astype(np.int64)
+    _, inv, cnt = np.unique(keys[:, ::-1], axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    means = np.stack([np.bincount(inv, pts[:, k]) for k in range(3)], axis=1) / cnt[:, None]
+    means = means[np.lexsort((means[:, 1], means[:, 0], means[:, 2]))]
+    assert np.array_equal(SurfaceProbe(pts, max_points=10 ** 6).points, means)
