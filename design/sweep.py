@@ -179,18 +179,57 @@ def run_shard(*args, **kwargs) -> pd.DataFrame:
     return pd.DataFrame(shard_rows(*args, **kwargs), columns=list(SHARD_COLUMNS))
 
 
-def write_table(df: pd.DataFrame, path: str | Path) -> None:
+def write_table(df: pd.DataFrame, path: str | Path, ahead: "CellsAhead | None" = None) -> None:
     """Write a sweep table as CSV atomically (shortest round-trip floats): byte for byte
     ``df.to_csv(path, index=False)``, about 1.5 times as fast for the column types a sweep table
-    has (float64, int64, bool, nullable Int64/boolean, strings; pandas itself writes any other)."""
+    has (float64, int64, bool, nullable Int64/boolean, strings; pandas itself writes any other).
+    ahead: cells formatted before (:class:`CellsAhead`), used for the columns that are unchanged."""
     from pipeline.io import atomic_path
 
-    cells = [_series_cells(df[c]) for c in df.columns]
+    cells = [(ahead.cells(c, df[c]) if ahead is not None else None) for c in df.columns]
+    cells = [_series_cells(df[c]) if got is None else got for c, got in zip(df.columns, cells)]
     with atomic_path(path) as tmp:
         if any(c is None for c in cells) or not df.columns.map(lambda c: isinstance(c, str)).all():
             df.to_csv(tmp, index=False)
         else:
             _write_cells(tmp, list(df.columns), cells)
+
+
+class CellsAhead:
+    """The CSV cells of a table's columns, formatted by a background thread while the process waits
+    on something else (the gather, on its realised checks); :func:`write_table` takes a column's
+    cells from here when the column it writes is the same column, value for value and bit for bit."""
+
+    def __init__(self, df: pd.DataFrame):
+        import threading
+
+        self.df = df
+        self._cells: dict = {}
+        self._thread = threading.Thread(target=self._format, name="csv-cells-ahead", daemon=True)
+        self.started = False
+
+    def start(self) -> None:
+        if not self.started:
+            self.started = True
+            self._thread.start()
+
+    def _format(self) -> None:
+        for c in self.df.columns:
+            self._cells[c] = _series_cells(self.df[c])
+
+    def cells(self, name, series: pd.Series) -> list[str] | None:
+        """The cells of column ``name`` if ``series`` is that column unchanged, else None."""
+        if not self.started or name not in self.df.columns:
+            return None
+        self._thread.join()
+        src = self.df[name]
+        if src.dtype != series.dtype or len(src) != len(series) or not src.index.equals(series.index):
+            return None
+        if isinstance(src.dtype, np.dtype) and src.dtype.kind in "biuf":
+            same = np.array_equal(src.to_numpy().view(np.uint8), series.to_numpy().view(np.uint8))   # -0.0, NaN bits
+        else:
+            same = src.equals(series)
+        return self._cells.get(name) if same else None
 
 
 def _series_cells(s: pd.Series) -> list[str] | None:

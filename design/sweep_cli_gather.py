@@ -127,7 +127,7 @@ def run(args: argparse.Namespace) -> None:
     from design.ellipse_set import EllipseSet
     from design.select import select
     from design.fit import Arm
-    from design.sweep import gather_tables, write_table
+    from design.sweep import CellsAhead, gather_tables, write_table
     from design.sweep_cli import parse_options
     from design.sweep_grid import SweepGrid
     from pipeline.io import read_points_ply, write_json
@@ -145,8 +145,15 @@ def run(args: argparse.Namespace) -> None:
     # the best-scored candidates are checked on their realised folded form, fitted to the arm
     # (what the design stage writes)
     realiser = AheadRealiser(lambda k: realised_fit(ellipses, grid.design(k), opts, arm), args.workers)
+    # designs.csv's unchanged columns are formatted while the realised checks run (this process waits)
+    ahead = CellsAhead(df.drop(columns="runtime_s"))
+
+    def plan(ids: list[int]) -> None:
+        realiser.plan(ids)
+        ahead.start()
+
     try:
-        selected, df = select(df, opts, grid.counts(), realise=realiser, plan=realiser.plan)
+        selected, df = select(df, opts, grid.counts(), realise=realiser, plan=plan)
     finally:
         realiser.close()
     for c in selected.get("realised_check", {}).get("checked", []):
@@ -164,7 +171,7 @@ def run(args: argparse.Namespace) -> None:
     selected["source"] = {"ellipses": str(args.ellipses), "shards": len(args.shards_csv), "options": opts.to_dict()}
     if args.report:
         write_json(args.report, runtime_summary(df["runtime_s"].to_numpy(dtype=float), time.perf_counter() - t0))
-    write_table(df.drop(columns="runtime_s"), args.designs)
+    write_table(df.drop(columns="runtime_s"), args.designs, ahead)
     write_json(args.selected, selected)
     w = selected["winner"]
     log.info("winner: %s", "none" if w is None else

@@ -22,7 +22,7 @@ import pytest
 
 from design.ellipse_set import EllipseSet, demo_forearm
 from design.select import SurfaceProbe, select
-from design.sweep import SHARD_COLUMNS, evaluate_design, run_shard, write_rows, write_table
+from design.sweep import SHARD_COLUMNS, CellsAhead, evaluate_design, run_shard, write_rows, write_table
 from design.sweep_batch import BATCH_DESIGNS, evaluate_designs
 from design.sweep_grid import SweepGrid, SweepOptions
 
@@ -241,3 +241,23 @@ def test_batched_surface_summaries_are_the_per_design_ones_to_the_bit(p):
     dist = (rng.gamma(2.0, 3.0, (6, p)) * 10.0 ** rng.integers(-3, 3, (6, p))).astype(np.float32).astype(np.float64)
     outside = rng.random((6, p)) < np.array([0.0, 0.01, 0.3, 0.5, 0.9, 1.0])[:, None]
     assert _summaries(dist, outside) == [SurfaceProbe._summary(dist[j].copy(), outside[j].copy()) for j in range(6)]
+
+
+
+def test_cells_formatted_ahead_are_used_only_for_unchanged_columns(tmp_path):
+    """write_table with cells formatted ahead of a table's changes writes what to_csv writes: changed
+    values (0.0 to -0.0 among them), a changed dtype, new columns and a dropped one all show."""
+    rng = np.random.default_rng(2)
+    before = pd.DataFrame({"a": rng.normal(size=50), "b": np.zeros(50), "c": np.arange(50, dtype=np.int64),
+                           "d": rng.random(50) < 0.5, "gone": np.ones(50)})
+    ahead = CellsAhead(before)
+    ahead.start()
+    after = before.drop(columns="gone").copy()
+    after.loc[3, "b"] = -0.0
+    after["c"] = after["c"].astype(float)
+    after.loc[7, "d"] = not after.loc[7, "d"]
+    after["score"] = rng.normal(size=50)
+    write_table(after, tmp_path / "ours.csv", ahead)
+    after.to_csv(tmp_path / "pandas.csv", index=False)
+    assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
+    assert ahead.cells("a", after["a"]) is not None and ahead.cells("b", after["b"]) is None
