@@ -67,6 +67,23 @@ def _realise_in_worker(k: int) -> dict:
     return _REALISE(k)
 
 
+def _warm_worker() -> None:
+    """A worker's start: load what a realised check needs (the compiled kernels, SciPy's solvers),
+    about a second, while the gather still reads the shards.  Never raises (a pool whose
+    initializer fails respawns its workers for ever); a check then loads them itself."""
+    try:
+        import scipy.optimize  # noqa: F401
+        import scipy.sparse.linalg  # noqa: F401
+
+        import design.realise  # noqa: F401
+        import design.unfold  # noqa: F401
+        from design.sweep_batch import warm_kernels
+
+        warm_kernels()
+    except Exception:  # noqa: BLE001 - a warm-up only
+        pass
+
+
 class AheadRealiser:
     """select()'s realise callback, computed ahead: once select plans the candidates (rank order),
     ``workers`` forked processes compute the next ones while the current one is awaited.  Each
@@ -78,14 +95,19 @@ class AheadRealiser:
         self.realise, self.workers = realise, max(1, int(workers))
         self.pool, self.order, self.pending = None, [], {}
 
-    def plan(self, ids: list[int]) -> None:
+    def start(self) -> None:
+        """Fork the workers now (workers > 1): they load the solvers while this process goes on."""
         global _REALISE
-        self.order = list(ids)
-        if self.workers > 1 and len(self.order) > 1:
+        if self.workers > 1 and self.pool is None:
             import multiprocessing
 
             _REALISE = self.realise          # fork: the workers inherit the arm and the ellipses, nothing pickled
-            self.pool = multiprocessing.get_context("fork").Pool(min(self.workers, len(self.order)))
+            self.pool = multiprocessing.get_context("fork").Pool(self.workers, initializer=_warm_worker)
+
+    def plan(self, ids: list[int]) -> None:
+        self.order = list(ids)
+        if len(self.order) > 1:
+            self.start()
 
     def __call__(self, k: int) -> dict:
         if self.pool is None:
@@ -138,13 +160,18 @@ def run(args: argparse.Namespace) -> None:
     ellipses = EllipseSet.from_json(args.ellipses)
     grid = SweepGrid(ellipses.heights_mm, opts)
     t0 = time.perf_counter()
-    df = gather_tables(args.shards_csv, grid)
     arm_ply = args.arm_cloud or args.cloud
     arm_cloud = read_points_ply(arm_ply)["points"] if arm_ply else None
     arm = Arm.from_stack(ellipses) if arm_cloud is None else Arm.from_cloud(arm_cloud, ellipses)
     # the best-scored candidates are checked on their realised folded form, fitted to the arm
-    # (what the design stage writes)
+    # (what the design stage writes); the workers start (and load their solvers) before the shards are read
     realiser = AheadRealiser(lambda k: realised_fit(ellipses, grid.design(k), opts, arm), args.workers)
+    realiser.start()
+    try:
+        df = gather_tables(args.shards_csv, grid)
+    except BaseException:
+        realiser.close()
+        raise
     # designs.csv's unchanged columns are formatted while the realised checks run (this process waits)
     ahead = CellsAhead(df.drop(columns="runtime_s"))
 
