@@ -35,7 +35,8 @@ from studio.scene import SceneNodes
 
 log = get_logger("studio")
 MM = 1e-3                 # scene units are metres
-CLOUD_POINTS = 60_000     # points drawn of the cloud
+CLOUD_POINTS = 20_000     # points drawn of the cloud (--cloud-points): a software renderer draws 60,000
+                          # in about 0.15 s a frame more, and the forearm's shape reads as well from 20,000
 PLANE_SIZE_MM = 180.0
 FLAT_GAP_MM = 60.0        # the flat pattern stands this far beside the arm
 EXACT_DELAY_S = 1.0       # the exact build starts once the state has not changed for this long
@@ -110,13 +111,17 @@ class Studio:
     """The web app of one case.  ``Studio(config).url``; :meth:`wait_ready`; :meth:`stop`."""
 
     def __init__(self, config_path, workdir=None, host: str = "127.0.0.1", port: int = 8080, cores: int = 2,
-                 save_path=None):
+                 save_path=None, cloud_points: int = CLOUD_POINTS):
         import viser
 
         self.config_path, self.workdir, self.cores = Path(config_path), workdir, cores
         self.save_default = save_path
         self.server = viser.ViserServer(host=host, port=port, label="Orthosis studio", verbose=False)
         self.server.scene.set_up_direction("+z")
+        # no shadow maps: each would draw the whole scene once more a frame, and a design view
+        # needs none (on a machine without a GPU that is a third of the page's latency)
+        self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self.cloud_points = int(cloud_points)
         self.host, self.port = host, self.server.get_port()
         self.case: Case | None = None
         self.live: Live | None = None
@@ -562,7 +567,7 @@ class Studio:
         nodes = self.nodes
         pts = self.live.points
         rng = np.random.default_rng(0)
-        sel = np.sort(rng.choice(len(pts), min(CLOUD_POINTS, len(pts)), replace=False))
+        sel = np.sort(rng.choice(len(pts), min(self.cloud_points, len(pts)), replace=False))
         p = pts[sel]
         keep = crop_mask(p, CropOptions.from_dict(state.crop))
         colors = np.where(keep[:, None], np.array([120, 130, 150]), np.array([230, 120, 110])).astype(np.uint8)
