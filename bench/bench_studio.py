@@ -82,7 +82,8 @@ def chromium() -> str | None:
 
 
 class PageDriver:
-    """Edits typed into the page; the time until the status line shows the revision drawn."""
+    """Edits typed into the page; the time until the status line shows the revision and the page has
+    drawn the frame after it (so an edit never starts while the last one's frame is still drawn)."""
 
     def __init__(self, st, exe: str, extra_args: tuple[str, ...] = ()):
         from playwright.sync_api import sync_playwright
@@ -107,6 +108,9 @@ class PageDriver:
         while time.monotonic() < t_end:
             text = self.status()
             if f"revision {rev} · preview" in text or f"revision {rev} · exact" in text:
+                # the status shows when the page takes the revision's messages; the geometry is on
+                # screen once that frame is drawn: when the next animation frame begins
+                self.page.evaluate("() => new Promise(r => requestAnimationFrame(() => r()))")
                 return text
             if f"revision {rev} · not drawn" in text:
                 raise RuntimeError(f"revision {rev} was refused: {self.st.message_md.content}")

@@ -83,8 +83,11 @@ def plane_quad(point_mm, normal, size_mm: float = PLANE_SIZE_MM) -> tuple[np.nda
     return V.astype(np.float32), np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32)
 
 
-def ellipse_segments(E, idx=None, samples: int = 72) -> np.ndarray:
-    """(k samples, 2, 3) metres: line segments of the ellipses of E (all, or the indices idx)."""
+def ellipse_segments(E, idx=None, samples: int = 36) -> np.ndarray:
+    """(k samples, 2, 3) metres: line segments of the ellipses of E (all, or the indices idx).
+
+    36 sides keep within 0.4 % of each radius (0.15 mm on a 40 mm ring) and cost half the fat-line
+    segments of 72, a large share of a frame for a software renderer."""
     idx = np.arange(len(E)) if idx is None else np.asarray(idx)
     t = np.linspace(0.0, 2 * np.pi, samples + 1)
     c, th, a, b = E.center_mm[idx], E.theta_rad[idx], E.a_mm[idx], E.b_mm[idx]
@@ -118,9 +121,10 @@ class Studio:
         self.save_default = save_path
         self.server = viser.ViserServer(host=host, port=port, label="Orthosis studio", verbose=False)
         self.server.scene.set_up_direction("+z")
-        # no shadow maps: each would draw the whole scene once more a frame, and a design view
-        # needs none (on a machine without a GPU that is a third of the page's latency)
+        # no shadow maps and no environment map: each costs a software renderer (a machine without a
+        # GPU) frame time on every redraw, and a design view needs neither; the default lights stay
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self.server.scene.configure_environment_map(hdri=None)
         self.cloud_points = int(cloud_points)
         self.host, self.port = host, self.server.get_port()
         self.case: Case | None = None
