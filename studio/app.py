@@ -122,9 +122,11 @@ class Studio:
         self.server = viser.ViserServer(host=host, port=port, label="Orthosis studio", verbose=False)
         self.server.scene.set_up_direction("+z")
         # no shadow maps and no environment map: each costs a software renderer (a machine without a
-        # GPU) frame time on every redraw, and a design view needs neither; the default lights stay
+        # GPU) frame time on every redraw, and a design view needs neither; the default lights stay,
+        # and a hemisphere light gives the surfaces the environment map's fill light
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.configure_environment_map(hdri=None)
+        self.server.scene.add_light_hemisphere("/lights/sky", intensity=1.2)
         self.cloud_points = int(cloud_points)
         self.host, self.port = host, self.server.get_port()
         self.case: Case | None = None
