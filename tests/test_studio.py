@@ -303,3 +303,12 @@ def test_dragging_the_base_plane_in_chromium_moves_the_crop(studio, page):
     assert int(m.group(1)) >= rev + 1, _status(pg)
     assert abs(float(_field(pg, "base (mm)").input_value()) - moved) < 0.51    # the typed field follows
     assert "error" not in st.message_md.content.lower(), st.message_md.content
+
+
+@pytest.mark.parametrize("args, key", [(["--port", "0"], "--port"), (["--cloud-points", "0"], "--cloud-points")])
+def test_studio_refuses_bad_options_in_one_line(args, key, capsys):
+    from pipeline.cli import main
+
+    assert main(["studio", "--config", str(REPO / "configs" / "config.yaml"), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and key in err[0] and "expected" in err[0]
