@@ -38,7 +38,6 @@ import math
 import time
 from dataclasses import asdict, dataclass, fields
 from functools import lru_cache
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -47,6 +46,7 @@ from design.tolerances import (GAP_MARGIN_RAD, GAP_MIN_RAD, GAP_MODEL_MARGIN_RAD
                                PENALTY, SIN_MIN, SOLVER_FTOL, SOLVER_GTOL, SOLVER_XTOL_RAD, START_AGAIN_DEG,
                                START_AGAIN_MM)
 from design import yoshimura as yo
+from design.problem_index import PHASE_SAMPLES, problem_index
 from pipeline.errors import InputError
 
 RAD2DEG = 180.0 / math.pi
@@ -184,7 +184,7 @@ class _Problem:
     def __init__(self, rings, opts: DesignOptions, penalty: float = PENALTY):
         self.zeta, self.n = zeta, n = len(rings), int(opts.polygon_degree)
         self.N = zeta * n
-        self.__dict__.update(_static(zeta, n).__dict__)      # index arrays shared by all designs of (ζ, n)
+        self.__dict__.update(problem_index(zeta, n).__dict__)      # index arrays shared by all designs of (ζ, n)
         rep = lambda v: np.repeat(np.asarray(v, dtype=np.float64), n)  # noqa: E731
         self.a, self.b = rep(rings.a_mm), rep(rings.b_mm)
         self.ct, self.st = rep(np.cos(rings.theta_rad)), rep(np.sin(rings.theta_rad))
@@ -290,39 +290,6 @@ class _Problem:
         six[:, 5] = gqx * dnx[cq] + gqy * dny[cq]
         dS = np.bincount(self.cflat, six.ravel(), minlength=self.n_inner * N).reshape(self.n_inner, N)
         return J_area, H_area, dL, (-RAD2DEG) * dS
-
-
-@lru_cache(maxsize=32)
-def _static(zeta: int, n: int) -> SimpleNamespace:
-    """Index arrays of the penalised problem that depend on (ζ, n) only (read-only, cached)."""
-    N = zeta * n
-    topo = yo.topology(zeta, n)
-    vid = np.arange(N)
-    nxt = (vid // n) * n + (vid % n + 1) % n          # P_{c,i+1}
-    prv = (vid // n) * n + (vid % n - 1) % n          # P_{c,i-1}
-    # Corners (face, k) at inner vertices: their angles sum to the 2 pi of
-    # Eq. 10d.  v = corner vertex, p, q = the face's other two vertices.
-    faces = topo.faces
-    v, p, q = faces.ravel(), np.roll(faces, -1, axis=1).ravel(), np.roll(faces, -2, axis=1).ravel()
-    inner_row = np.full(N, -1)
-    inner_row[topo.inner] = np.arange(len(topo.inner))
-    keep = inner_row[v] >= 0
-    cv, cp, cq = v[keep], p[keep], q[keep]
-    crow = inner_row[cv]
-    # Jacobian column of each of a corner angle's 6 phi-derivatives: vertex u
-    # depends on phi_u ("self") and phi_nxt(u) ("next").
-    cols = np.stack([cv, nxt[cv], cp, nxt[cp], cq, nxt[cq]], axis=1)
-    ns = SimpleNamespace(
-        vid=vid, nxt=nxt, prv=prv, nn=nxt[nxt], ring_of=vid // n,
-        wrap=np.where(vid % n == n - 1, 2.0 * np.pi, 0.0),      # gap n-1 closes through 2 pi
-        cv=cv, cp=cp, cq=cq, crow=crow, n_inner=len(topo.inner),
-        cflat=(crow[:, None] * N + cols).ravel(),
-        gap_matrix=np.eye(N)[nxt] - np.eye(N),          # gaps(x + s) = gaps(x) + gap_matrix @ s
-    )
-    for val in ns.__dict__.values():
-        if isinstance(val, np.ndarray):
-            val.setflags(write=False)
-    return ns
 
 
 def _valid(x: np.ndarray, prob: _Problem) -> bool:
@@ -553,7 +520,6 @@ class single_blas_thread:
 
 
 # -- initial guess ---------------------------------------------------------------
-_PHASE_SAMPLES = 360   # 1 deg resolution of the phase search; LM refines
 
 
 def _vertex_polar(phase: np.ndarray, a_mm: float, b_mm: float, theta_rad: float, n: int) -> np.ndarray:
@@ -570,7 +536,7 @@ def initial_guess(rings, n: int, phase0_rad: float = 0.0) -> np.ndarray:
 
     Every ring gets evenly spaced eccentric angles (the minimum-area tangent
     polygon of an ellipse is the affine image of the regular one).  Ring 0 starts
-    at phase0; ring c takes the phase (of _PHASE_SAMPLES over the full turn, so
+    at phase0; ring c takes the phase (of PHASE_SAMPLES over the full turn, so
     the labelling is chosen too) whose vertices' world polar angles are closest
     to ring c-1's plus half a step (pi / n): P_{c+1,i} above the middle of
     side P_{c,i} P_{c,i+1}, as the connectivity of docs/method.md §3 expects.
@@ -578,7 +544,7 @@ def initial_guess(rings, n: int, phase0_rad: float = 0.0) -> np.ndarray:
     zeta = len(rings)
     phases = np.empty(zeta)
     phases[0] = phase0_rad
-    cand = np.linspace(0.0, 2.0 * np.pi, _PHASE_SAMPLES, endpoint=False)
+    cand = np.linspace(0.0, 2.0 * np.pi, PHASE_SAMPLES, endpoint=False)
     prev = _vertex_polar(phases[0], rings.a_mm[0], rings.b_mm[0], rings.theta_rad[0], n)
     for c in range(1, zeta):
         ang = _vertex_polar(cand, rings.a_mm[c], rings.b_mm[c], rings.theta_rad[c], n)   # (K, n)

@@ -29,6 +29,7 @@ from functools import lru_cache
 import numpy as np
 
 from design._phase_kernel import MAX_TERMS, best_phases
+from design.problem_index import PHASE_SAMPLES, problem_index
 from design.tolerances import PENALTY, START_AGAIN_DEG, START_AGAIN_MM
 
 RAD2DEG = 180.0 / math.pi
@@ -43,8 +44,6 @@ class RingBatch:
 
     def __init__(self, a_mm, b_mm, theta_rad, center_mm, n: int, weights, tol_length_mm, tol_developability_deg,
                  penalty: float = PENALTY):
-        from design.optimize import _static
-
         self.a_rings = np.ascontiguousarray(a_mm, dtype=np.float64)
         self.b_rings = np.ascontiguousarray(b_mm, dtype=np.float64)
         self.theta_rings = np.ascontiguousarray(theta_rad, dtype=np.float64)
@@ -52,7 +51,7 @@ class RingBatch:
         B, zeta = self.a_rings.shape
         self.B, self.zeta, self.n = B, zeta, int(n)
         self.N = zeta * self.n
-        self.st = _static(zeta, self.n)
+        self.st = problem_index(zeta, self.n)
         rep = lambda v: np.repeat(v, self.n, axis=1)  # noqa: E731
         self.a, self.b = rep(self.a_rings), rep(self.b_rings)
         self.ct, self.sn = rep(np.cos(self.theta_rings)), rep(np.sin(self.theta_rings))
@@ -115,14 +114,13 @@ def initial_guess(batch: RingBatch, phase0_rad: float = 0.0, compiled: bool = Tr
     compiled: the phase search in design._phase_kernel (for n < 8; the same numbers as the
     NumPy search, which False forces).
     """
-    from design.optimize import _PHASE_SAMPLES
 
     n, zeta, B = batch.n, batch.zeta, batch.B
     a, b, th = batch.a_rings, batch.b_rings, batch.theta_rings
     steps = (2.0 * np.arange(n) + 1.0) * np.pi / n
     phases = np.empty((B, zeta))
     phases[:, 0] = phase0_rad
-    cand = np.linspace(0.0, 2.0 * np.pi, _PHASE_SAMPLES, endpoint=False)
+    cand = np.linspace(0.0, 2.0 * np.pi, PHASE_SAMPLES, endpoint=False)
     mc = cand[:, None] + steps                                       # (K, n)
     cm, sm = np.cos(mc), np.sin(mc)
     m0 = np.asarray(phase0_rad)[..., None] + steps
@@ -200,9 +198,8 @@ def kernel_topology(zeta: int, n: int) -> tuple:
     padded with their first column, whose coefficient stays 0); cslot: the slot of each corner
     derivative's column in its row; p: the half-bandwidth of the model matrix.
     """
-    from design.optimize import _static
 
-    s = _static(zeta, n)
+    s = problem_index(zeta, n)
     N = zeta * n
     st = np.zeros((5, N), dtype=np.int64)
     st[0], st[1], st[2], st[3] = s.nxt, s.prv, s.nn, s.ring_of

@@ -275,14 +275,14 @@ class SurfaceProbe:
 def crease_metrics(max_valley_deg, max_mountain_deg, spec, width_mm: float) -> dict[str, np.ndarray]:
     """CREASE_METRICS (rows,) of designs from their largest valley and mountain fold angles (rows,) deg.
 
-    spec: fabrication.hinge.HingeSpec; width_mm: the crease width the margin is
+    spec: mechanics.hinge.HingeSpec; width_mm: the crease width the margin is
     taken at (the sweep's sweep.max_crease_width_mm, so the margin is >= 0 exactly
     for the designs printable within it).  The hinge model's width needed and
     margin are monotone in |ψ| within each sense (strain H |ψ| / w, collision
     2 H_c tan(ψ/2)), so a design's widest crease and smallest margin are those of
     its largest valley and largest mountain fold.  NaN angles (a failed design) give NaN.
     """
-    from fabrication.hinge import crease_width_needed_mm, margin
+    from mechanics.hinge import crease_width_needed_mm, margin
 
     v = np.asarray(max_valley_deg, dtype=np.float64)
     m = -np.abs(np.asarray(max_mountain_deg, dtype=np.float64))          # signed as edges_foldAngle
@@ -455,7 +455,7 @@ def _filter_text(opts: SweepOptions, counts: dict) -> str:
 
 
 def _safety_factor(opts: SweepOptions) -> float:
-    from fabrication.hinge import DEFAULTS
+    from mechanics.hinge import DEFAULTS
 
     comp = (opts.fabrication.get("materials") or {}).get("compliant") or {}
     return float(comp.get("safety_factor", DEFAULTS["safety_factor"]))

@@ -40,7 +40,7 @@ _DEFAULTS = section_defaults("design")
 
 @dataclass(frozen=True)
 class StageOptions:
-    """The config's ``design`` section (pipeline/schemas/config.schema.yaml)."""
+    """The config's ``design`` section (workflow/schemas/config.schema.yaml)."""
 
     select: str = _DEFAULTS["select"]      # auto: the sweep's winner (selected.json); manual: the values below
     heights_mm: tuple | str = _DEFAULTS["heights_mm"]   # cut heights, or auto: `cuts` heights spread over E

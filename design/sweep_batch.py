@@ -242,7 +242,7 @@ def evaluate_designs(ellipses, specs: list[DesignSpec], opts: SweepOptions, prob
     progress: called with the number of designs finished after each batch (for logging).
     """
     from design.optimize_batch import RingBatch, optimize_batch
-    from design.sweep import design_options, evaluate_design, format_numbers
+    from design.sweep_design import design_options, evaluate_design, format_numbers
     from design.select import SURFACE_METRICS
 
     rows: list[dict | None] = [None] * len(specs)

@@ -43,7 +43,7 @@ SURFACE_VOXEL_MM = 4.0     # the cloud is averaged on this grid before the surfa
                            # the paper's 5 mm slices; 3 mm changes the mean distance by ~0.01 mm)
 
 
-# Printability (fabrication/hinge.py under the config's fabrication section).  The filter
+# Printability (mechanics/hinge.py under the config's fabrication section).  The filter
 # keeps designs whose creases all fit within sweep.max_crease_width_mm.  Its default (the config
 # schema's) is 6 mm: a
 # crease takes half its width from each panel beside it, so a triangle of inradius r keeps an
@@ -184,8 +184,8 @@ class SweepOptions:
         return FitOptions(**self.fit)
 
     def hinge(self):
-        """The HingeSpec (fabrication/hinge.py) of the fabrication keys given (schema defaults for the rest)."""
-        from fabrication.hinge import HingeSpec
+        """The HingeSpec (mechanics/hinge.py) of the fabrication keys given (schema defaults for the rest)."""
+        from mechanics.hinge import HingeSpec
 
         return HingeSpec.from_fabrication(self.fabrication)
 

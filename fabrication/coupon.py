@@ -4,7 +4,7 @@
                     [--out-dir results/CASE/coupon] [--count 3]
 
 Each strip carries one crease of the case with the width, groove top width, hinge and sheet
-thickness the orthosis gets for it (fabrication/hinge.py): two rigid panels PANEL_MM long
+thickness the orthosis gets for it (mechanics/hinge.py): two rigid panels PANEL_MM long
 across the crease and CREASE_LENGTH_MM along it, a compliant rim of half the minimum crease
 width around them, k small holes in the first panel of strip k (k = 1, 2, 3), and a label
 engraved LABEL_DEPTH_MM deep into the top face of the second panel (fabrication/label.py's
@@ -29,7 +29,7 @@ from manifold3d import CrossSection, Manifold, OpType
 from fabrication.embody import _body, check_bodies
 from fabrication.fold_check import crease_widths
 from design.fold_file import read_fold
-from fabrication.hinge import HingeSpec, crease_strains, margin
+from mechanics.hinge import HingeSpec, crease_strains, margin
 from fabrication.label import block_size_mm, text_cross_section
 from fabrication.tolerances import CIRCLE_SEGMENTS
 from pipeline.errors import InputError

@@ -1,7 +1,7 @@
 """Embodiment of the flat crease pattern: rigid panels hinged by compliant creases.
 
 Rigid panels = every face inset on each side by half the width of the crease along it
-(widths per crease, fabrication/hinge.py), VeroWhitePlus.  Two hinge cross-sections
+(widths per crease, mechanics/hinge.py), VeroWhitePlus.  Two hinge cross-sections
 (docs/fabrication_mechanics.md): ``full``, the paper's strained joint (§3.3), where the
 compliant network = sheet (union of all faces) minus the panels, extruded to the same
 height as the panels; and ``membrane``, where the compliant body (Agilus30Black) is a thin

@@ -1,7 +1,7 @@
 r"""Fold check: does every crease, at the width it is printed with, fold as far as the
 folded form needs without its material passing an allowable or its panels colliding?
 
-The hinge model and its equations are in fabrication/hinge.py (docs/fabrication_mechanics.md):
+The hinge model and its equations are in mechanics/hinge.py (docs/fabrication_mechanics.md):
 outer-fibre strain H |ψ| / w (tension on mountains, compression on valleys; H the
 compliant thickness that bends: the sheet for a ``full`` hinge, the membrane for
 ``membrane``), against allowables ε_t,allow = elongation at break / safety factor and
@@ -18,7 +18,7 @@ import logging
 import numpy as np
 
 from design.fold_file import CreasePattern, folded_fold_angles_deg
-from fabrication.hinge import (HingeSpec, collision_width_mm, crease_strains, crease_width_needed_mm,
+from mechanics.hinge import (HingeSpec, collision_width_mm, crease_strains, crease_width_needed_mm,
                                groove_top_width_mm, margin)
 from fabrication.tolerances import FOLD_ANGLE_MISMATCH_DEG
 from pipeline.errors import InputError
@@ -32,7 +32,7 @@ STRAIN_TOL = 1e-9        # a strain equal to its allowable passes (widths are co
 
 def crease_widths(pattern: CreasePattern, spec: HingeSpec) -> tuple[np.ndarray, np.ndarray]:
     """(width (E,), groove top width (E,)) mm for every edge: creases get the width their fold
-    needs (:func:`fabrication.hinge.crease_width_needed_mm`), border edges the minimum width
+    needs (:func:`mechanics.hinge.crease_width_needed_mm`), border edges the minimum width
     (half of it is the compliant rim along the sheet border)."""
     crease = pattern.assignment != "B"
     width = np.where(crease, crease_width_needed_mm(pattern.fold_angle_deg, spec), spec.min_width_mm)

@@ -23,7 +23,7 @@ Three checks of the folded solid (docs/fabrication_mechanics.md):
    INTERSECTION_VOLUME_TOL_MM3.  Pairs that share a crease are tested like any other: the
    crease material between them is compliant, the panels are not.  Overlap-column panels
    are not tested (see above).
-2. Crease strains, from the hinge model (fabrication/hinge.py), at the widths printed.
+2. Crease strains, from the hinge model (mechanics/hinge.py), at the widths printed.
 3. Arm intrusion.  Every cloud point is written in the frame of each (non-overlap) folded
    face it is near: height z above the inner face along the outward normal and its flat
    position.  A point within the face's flat triangle, inside the printed sheet (not in a

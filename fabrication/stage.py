@@ -19,7 +19,7 @@ from fabrication.closure import ClosureOptions, closure_cutouts
 from fabrication.embody import embody, mesh_defects, rim_for
 from fabrication.fold_check import crease_widths, fold_check
 from fabrication.folded_solid import folded_solid_check
-from fabrication.hinge import HingeSpec
+from mechanics.hinge import HingeSpec
 from design.fold_file import read_fold
 from fabrication.thumb_hole import ThumbHoleOptions, thumb_hole
 from fabrication.threemf import PrintBody, check_3mf, place_on_tray, write_3mf
@@ -88,9 +88,9 @@ COMPLIANT = _material(_FAB["materials"]["compliant"])
 
 @dataclass(frozen=True)
 class FabricationOptions:
-    """Config section ``fabrication`` (pipeline/schemas/config.schema.yaml, which checks it and holds
+    """Config section ``fabrication`` (workflow/schemas/config.schema.yaml, which checks it and holds
     its defaults).  crease_width_mm: the smallest crease width (each crease gets what its fold
-    needs); hinge full | membrane (fabrication/hinge.py) with membrane thickness hinge_thickness_mm;
+    needs); hinge full | membrane (mechanics/hinge.py) with membrane thickness hinge_thickness_mm;
     arm_intrusion_tolerance_mm None: the design's max_protrusion_mm; fold_check warn | error;
     patient_label: written to the 3MF and ticket only when set; render: write the renders."""
 
@@ -128,7 +128,7 @@ class FabricationOptions:
         return out
 
     def hinge_spec(self) -> HingeSpec:
-        """The hinge model's inputs (fabrication/hinge.py)."""
+        """The hinge model's inputs (mechanics/hinge.py)."""
         return HingeSpec.from_fabrication(self.as_dict())
 
 

@@ -118,7 +118,7 @@ def _fmt(v) -> str:
 
 def size_check_markdown(check: dict | None) -> list[str]:
     """Lines of the ticket's first section: the scale the arm rests on and its circumferences."""
-    from pipeline.report_figures import size_check_lines
+    from reconstruction.size_report import size_check_lines
 
     lines = ["## Check the scale before printing", "",
              "The photos cannot show the arm's true size: it rests entirely on the scale assumed below.", ""]

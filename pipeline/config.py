@@ -1,6 +1,6 @@
 """Load and validate a case configuration.
 
-The schema (``pipeline/schemas/config.schema.yaml``) is the one validator and the one
+The schema (``workflow/schemas/config.schema.yaml``) is the one validator and the one
 place defaults are written: :func:`validate_config` checks a whole config against it once
 (filling in defaults) and then the rules a schema cannot express (folders that must exist,
 non-zero plane normals, ...); :func:`validate_section` does the same for one section, for the
@@ -26,7 +26,7 @@ import yaml
 
 from pipeline.errors import InputError
 
-SCHEMA_PATH = Path(__file__).parent / "schemas" / "config.schema.yaml"
+SCHEMA_PATH = Path(__file__).resolve().parents[1] / "workflow" / "schemas" / "config.schema.yaml"
 PLANE_NORMAL_MIN_NORM = 1e-9  # below this a plane normal has no direction
 HEIGHT_MATCH_MM = 1e-3        # a cut height matches an ellipse height within this (design.tolerances)
 

@@ -53,7 +53,7 @@ _DEFAULTS = section_defaults("ellipses")
 
 @dataclass(frozen=True)
 class EllipseOptions:
-    """Config section ``ellipses`` (defaults as in pipeline/schemas/config.schema.yaml).
+    """Config section ``ellipses`` (defaults as in workflow/schemas/config.schema.yaml).
 
     from_mm, to_mm: first and last cutting height (mm, world z); step_mm > 0:
     spacing h; band_mm > 0: half-width of the slab of Eq. 2; enclose: weight

@@ -1,6 +1,6 @@
 """Option dataclasses of the reconstruct and crop stages (config sections input, reconstruction, crop).
 
-The config schema (``pipeline/schemas/config.schema.yaml``) is their one validator and holds
+The config schema (``workflow/schemas/config.schema.yaml``) is their one validator and holds
 their defaults: each ``from_dict`` checks its mapping against the section's part of the schema
 (:func:`pipeline.config.validate_section`), so a stage run by hand validates like one run by the
 workflow, with the same one-line InputError naming the key.

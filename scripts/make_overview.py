@@ -24,7 +24,7 @@ sys.path.insert(0, str(REPO))
 
 from pipeline import render  # noqa: E402
 from pipeline.io import read_json, read_points_ply  # noqa: E402
-from pipeline.report_figures import draw_crease_pattern, read_mesh  # noqa: E402
+from report.design import draw_crease_pattern, read_mesh  # noqa: E402
 
 PHOTO_SUFFIXES = {".jpg", ".jpeg", ".png"}
 

@@ -2,7 +2,7 @@
 
 Save writes :func:`studio.live.config_for` of the state; the exact build runs, on that config,
 the same ``orthosis`` commands with the same arguments as the Snakemake rules
-(pipeline/rules/*.smk), in a shadow results folder,
+(workflow/rules/*.smk), in a shadow results folder,
 
     results/{case}/studio/{crop}/results/{case}/...      ({crop}: "case", or "crop-<hash>" when edited)
 
@@ -104,8 +104,8 @@ class Runner:
             log_name: str = "studio.log") -> None:
         """``orthosis --log logs/{log_name} ARGS`` in cwd; InputError with its error line when it fails,
         Stopped when :meth:`stop` ended it."""
-        exe = [sys.executable, "-m", "pipeline.cli", "--log", f"logs/{log_name}", *args]
-        env = dict(os.environ)       # the stage limits its BLAS to one thread itself (pipeline.cli.one_blas_thread)
+        exe = [sys.executable, "-m", "orthosis.cli", "--log", f"logs/{log_name}", *args]
+        env = dict(os.environ)       # the stage limits its BLAS to one thread itself (orthosis.cli.one_blas_thread)
         env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + (os.pathsep + env["PYTHONPATH"]
                                                                          if env.get("PYTHONPATH") else "")
         with self._lock:

@@ -5,7 +5,7 @@ The preview is the design stage's first build without its slow part: the Eq. 10 
 the cut ellipses, the clearance offset estimated as design.fit.fit_design estimates its first
 one, the optimiser again on the grown ellipses, that designed form laid flat (:func:`quick_pattern`: no minimax
 development, no realisation within the strain budget, no refinement out of the arm) and every crease's
-fold-check margin (fabrication.hinge) at the width the fabrication stage gives it.  It takes
+fold-check margin (mechanics.hinge) at the width the fabrication stage gives it.  It takes
 about 0.1 to 0.3 s; the exact design (studio.exact) replaces it a few seconds later.
 
 A crop change refits the ellipse stack on the cleaned cloud cut by the new crop (the cleaning
@@ -142,9 +142,9 @@ class Shown:
 def margins(pattern, fabrication: dict) -> tuple[np.ndarray, np.ndarray]:
     """(width (E,) mm, margin (E,)) of every edge of a crease pattern (a design.unfold.FlatPattern
     or design.fold_file.CreasePattern) for the fabrication keys: the fold check's widths
-    (fabrication.fold_check.crease_widths) and margins (fabrication.hinge.margin); 1 on the outline."""
+    (fabrication.fold_check.crease_widths) and margins (mechanics.hinge.margin); 1 on the outline."""
     from fabrication.fold_check import crease_widths
-    from fabrication.hinge import HingeSpec, margin
+    from mechanics.hinge import HingeSpec, margin
 
     spec = HingeSpec.from_fabrication(fabrication)
     width, _ = crease_widths(pattern, spec)
@@ -287,7 +287,7 @@ class Live:
         """(S, DesignOptions, FitOptions) of the state, or InputError (heights not in E, n < 3, ...)."""
         from design.fit import FitOptions
         from design.stage import StageOptions, validate
-        from fabrication.hinge import HingeSpec
+        from mechanics.hinge import HingeSpec
 
         d = dict(self.case.config["design"])
         d.update(select="manual", heights_mm=tuple(state.heights_mm), polygon_degree=state.polygon_degree,

@@ -106,7 +106,7 @@ def test_snakemake_stops_before_any_job_on_bad_config(tmp_path):
 def test_cli_check_config_bad_file_exits_2(tmp_path):
     path = tmp_path / "broken.yaml"
     path.write_text("case: [unclosed\n")
-    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "check-config", str(path)],
+    proc = subprocess.run([sys.executable, "-m", "orthosis.cli", "check-config", str(path)],
                           cwd=REPO, capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"error: {path}: not valid YAML at line 2"

@@ -10,7 +10,7 @@ import pytest
 from design.ellipse_set import EllipseSet, demo_forearm
 from design.stage import StageOptions, run_design
 from design.tolerances import FLAT_STRAIN_BUDGET
-from pipeline.cli import main as orthosis
+from orthosis.cli import main as orthosis
 from pipeline.errors import InputError
 
 CONFIG = {"select": "manual", "heights_mm": [30, 65, 105, 140, 190, 220, 250], "polygon_degree": 5,

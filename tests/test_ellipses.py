@@ -400,7 +400,7 @@ def test_bundled_mesh_vertices_match_ground_truth(bundled_body):
 
 # ---------------------------------------------------------------- command line
 def test_cli_writes_the_contract_and_figures(tmp_path):
-    from pipeline.cli import main
+    from orthosis.cli import main
     from pipeline.io import write_points_ply
 
     cloud = tmp_path / "cropped.ply"
@@ -423,7 +423,7 @@ def test_cli_writes_the_contract_and_figures(tmp_path):
 
 
 def test_cli_bad_options_exit_2(tmp_path, capsys):
-    from pipeline.cli import main
+    from orthosis.cli import main
 
     rc = main(["ellipses", "--cloud", str(tmp_path / "x.ply"), "--out", str(tmp_path / "e.json"),
                "--options", '{"step_mm": 0}'])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fabrication.fold_check import crease_widths, fold_check
-from fabrication.hinge import HingeSpec
+from mechanics.hinge import HingeSpec
 from design.fold_file import folded_fold_angles_deg, mate_faces, read_fold
 from fabrication.stage import run_fabrication
 from pipeline.io import write_json, write_points_ply

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fabrication.fold_check import crease_widths, fold_check
-from fabrication.hinge import (DEFAULTS, HingeSpec, collision_width_mm, crease_strains, crease_width_needed_mm,
+from mechanics.hinge import (DEFAULTS, HingeSpec, collision_width_mm, crease_strains, crease_width_needed_mm,
                                groove_top_width_mm, margin)
 from design.fold_file import folded_fold_angles_deg, mate_faces, read_fold
 from pipeline.errors import InputError

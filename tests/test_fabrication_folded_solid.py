@@ -23,7 +23,7 @@ from fabrication.embody import embody
 from fabrication.fold_check import crease_widths
 from design.fold_file import read_fold
 from fabrication.folded_solid import fold_panels, folded_solid_check, panel_collisions
-from fabrication.hinge import HingeSpec, groove_top_width_mm
+from mechanics.hinge import HingeSpec, groove_top_width_mm
 from fabrication.stage import FabricationOptions, folded_solid_message, run_fabrication
 from print_job import read_3mf
 
@@ -164,7 +164,7 @@ def test_coupon_strips_strict_read_back(gt_design, tmp_path):
     import trimesh
 
     from fabrication.coupon import run_coupon
-    from fabrication.hinge import margin
+    from mechanics.hinge import margin
 
     _, fold, _ = gt_design
     c = run_coupon(fold, {}, tmp_path)
@@ -295,7 +295,7 @@ def _lines_of(cells: list) -> list[list]:
 
 
 def test_coupon_cli(gt_design, tmp_path, capsys):
-    from pipeline.cli import main
+    from orthosis.cli import main
 
     _, fold, _ = gt_design
     cfg = yaml.safe_load((REPO / "configs" / "config.yaml").read_text())

@@ -230,7 +230,7 @@ def test_patient_label_only_when_configured(inputs, tmp_path):
 
 
 def test_cli_in_process(inputs, tmp_path, capsys):
-    from pipeline.cli import main
+    from orthosis.cli import main
 
     crop_json = tmp_path / "crop.json"         # the crop stage's record of the crop it applied
     crop_json.write_text(json.dumps({**CROP_NO_THUMB, "thumb_plane": False, "counts": {}}))
@@ -307,7 +307,7 @@ def test_cli_from_the_crop_stages_outputs_prints_the_same_part(inputs, run_b, tm
     """The workflow's path: the crop stage writes the cropped arm, the thumb-side points and the crop
     it applied; fabricate reads those (not the uncropped cloud and the config's crop) and cuts the
     same thumb hole, so the 3MF is byte for byte the one made from the whole cloud."""
-    from pipeline.cli import main
+    from orthosis.cli import main
     from reconstruction.cli_crop import crop_cloud
     from reconstruction.options import CropOptions
 

@@ -254,7 +254,7 @@ def test_explicit_config_values_win(tmp_path):
 
 
 def test_landmarks_cli_writes_json_and_figure_or_nothing(tmp_path):
-    from pipeline.cli import main
+    from orthosis.cli import main
     from pipeline.io import write_points_ply
 
     sample = av.sample_arm(av.ArmVariant("cli"), density_per_mm2=0.2, noise_mm=0.2, seed=9)

@@ -121,7 +121,7 @@ def test_crop_that_removes_everything_fails_without_outputs(tmp_path):
 
 
 def test_crop_cli_bad_points_file(tmp_path):
-    from pipeline.cli import main
+    from orthosis.cli import main
 
     rc = main(["crop", "--points", str(tmp_path / "missing.ply"), "--out", str(tmp_path / "c.ply"),
                "--crop", "{}"])

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline.cli import main
+from orthosis.cli import main
 from pipeline.errors import InputError
 from reconstruction.options import InputOptions, ReconstructionOptions
 from reconstruction.reconstruct import run_reconstruction
@@ -15,7 +15,7 @@ from reconstruction_helpers import SPEC, board_scene
 
 @pytest.fixture(autouse=True)
 def _restore_log_handlers():
-    """pipeline.cli.main() points the orthosis logger at pytest's captured stderr; undo that."""
+    """orthosis.cli.main() points the orthosis logger at pytest's captured stderr; undo that."""
     logger = logging.getLogger("orthosis")
     saved = list(logger.handlers), logger.propagate
     yield

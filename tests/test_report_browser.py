@@ -36,7 +36,7 @@ pytestmark = pytest.mark.slow
 
 SNAKEFILE = Path(os.environ.get("ORTHOSIS_SNAKEFILE", REPO / "Snakefile"))
 CATEGORIES = ["Reconstruction", "Ellipses", "Design", "Design space", "Fabrication"]
-# figures the report must carry (stage figures and pipeline/rules/report.smk), by file name
+# figures the report must carry (stage figures and workflow/rules/report.smk), by file name
 EXPECTED = {
     "Reconstruction": ["reconstruction_cloud.png", "reconstruction_metrics.html", "landmarks.png", "crop.png"],
     "Ellipses": ["ellipses_cuts.png", "ellipses_residuals.png", "ellipses_metrics.html"],
@@ -169,7 +169,7 @@ def report_html(tmp_path_factory) -> Path:
     _chromium()
     rules = _snakemake("--list-rules", "--cores", "1", cwd=REPO, check=False).stdout
     if "report_reconstruction" not in rules:
-        pytest.skip("the Snakefile does not include pipeline/rules/report.smk yet (no report_* rules)")
+        pytest.skip("the Snakefile does not include workflow/rules/report.smk yet (no report_* rules)")
     if os.environ.get("ORTHOSIS_REPORT_WORKDIR"):
         workdir = Path(os.environ["ORTHOSIS_REPORT_WORKDIR"]).resolve()
         config = Path(os.environ.get("ORTHOSIS_REPORT_CONFIG", REPO / "configs" / "config.yaml")).resolve()

@@ -1,4 +1,4 @@
-"""Off-screen renders (pipeline/render.py) and the report's figures and tables (pipeline/report_figures.py).
+"""Off-screen renders (pipeline/render.py) and the report's figures and tables (report/*.py).
 
 Small synthetic inputs; no workflow run.  The renders must work without a display
 (they pick OSMesa/EGL) and be deterministic; the tables must say what the stage
@@ -15,7 +15,13 @@ import numpy as np
 import pytest
 
 from pipeline import render
-from pipeline import report_figures as rf
+import report.cli as rf
+import report.design
+import report.ellipses
+import report.fabrication
+import report.html
+import report.reconstruction
+import report.sweep
 from pipeline.errors import InputError
 from pipeline.io import write_json, write_points_ply
 
@@ -119,13 +125,13 @@ def test_reconstruction_table_flags_a_large_board_residual():
                      "images_used": 30, "scale_mm_per_sfm_unit": 101.5},
            "points": 120000, "timings_s": {"sfm_s": 100.0, "total_s": 300.0},
            "options": {"reconstruction": {"max_board_residual_mm": 2.0, "min_board_images": 3}}}
-    rows, fail = rf.reconstruction_rows(rep)
+    rows, fail = report.reconstruction.reconstruction_rows(rep)
     named = {r[0]: (r, f) for r, f in zip(rows, fail)}
     assert named["registered images / total"][0][1] == "39 / 40"
     assert "img_007.jpg" in named["registered images / total"][0][2]
     assert named["board (scale) residual RMS (mm)"][1] is True
     assert named["mean reprojection error (px)"][1] is False
-    html = rf.table(rows, ("quantity", "value", "note"), fail)
+    html = report.html.table(rows, ("quantity", "value", "note"), fail)
     assert html.count('class="fail"') == 1
 
 
@@ -134,7 +140,7 @@ def test_figures_of_ellipses_design_sweep_fabrication(tmp_path):
             "b_mm": 30 - 0.03 * h, "n_points": 300, "rms_mm": 0.2, "share_outside": 0.5, "runtime_s": 0.01}
            for h in range(30, 255, 5)]
     write_json(tmp_path / "ellipses.json", {"ellipses": ell, "rejected": [{"height_mm": 255.0, "reason": "too few points"}]})
-    rf.figure_ellipses(tmp_path / "ellipses.json", tmp_path / "res.png", tmp_path / "ell.html")
+    report.ellipses.figure_ellipses(tmp_path / "ellipses.json", tmp_path / "res.png", tmp_path / "ell.html")
     _not_blank(_png(tmp_path / "res.png"))
     text = (tmp_path / "ell.html").read_text()
     # size check (header + "not recorded"), fit summary (header + 8), one row per ellipse (header + 45)
@@ -158,7 +164,7 @@ def test_figures_of_ellipses_design_sweep_fabrication(tmp_path):
                           "within_paper_filter": False, "converged": True, "n_evaluations": 12, "runtime_s": 0.1},
               "ellipses": ell[:3]}
     write_json(tmp_path / "design.json", design)
-    rf.figure_design(tmp_path / "design.json", tmp_path / "folded.ply", tmp_path / "cp.fold", tmp_path / "cropped.ply",
+    report.design.figure_design(tmp_path / "design.json", tmp_path / "folded.ply", tmp_path / "cp.fold", tmp_path / "cropped.ply",
                      tmp_path / "arm.png", tmp_path / "cp.png", tmp_path / "design.html")
     _not_blank(_png(tmp_path / "arm.png"))
     _not_blank(_png(tmp_path / "cp.png"))
@@ -171,13 +177,13 @@ def test_figures_of_ellipses_design_sweep_fabrication(tmp_path):
                            "heights_mm": [30, 250], "score": 8.0, "metrics": {}}],
            "counts": {"evaluated": 24, "passed": 20}, "explanation": "lowest score"}
     write_json(tmp_path / "selected.json", sel)
-    rf.figure_sweep(tmp_path / "selected.json", tmp_path / "sweep.html")
+    report.sweep.figure_sweep(tmp_path / "selected.json", tmp_path / "sweep.html")
     text = (tmp_path / "sweep.html").read_text()
     assert re.search(r"<td class=num>1</td><td class=num>3</td>", text) and "lowest score" in text
 
     (tmp_path / "ticket.md").write_text("# Print ticket: test\n\n| body | mass |\n|---|---:|\n| panels | 10 |\n")
     write_json(tmp_path / "ticket.json", {"total_mass_g_estimate": 10.0})
-    rf.figure_fabrication(tmp_path / "ticket.json", tmp_path / "ticket.md", tmp_path / "ticket.html")
+    report.fabrication.figure_fabrication(tmp_path / "ticket.json", tmp_path / "ticket.md", tmp_path / "ticket.html")
     text = (tmp_path / "ticket.html").read_text()
     assert "<title>Print ticket: test</title>" in text and "<table>" in text
     assert "<script" not in text and "http" not in text     # self-contained
@@ -185,10 +191,10 @@ def test_figures_of_ellipses_design_sweep_fabrication(tmp_path):
 
 def test_missing_input_is_one_line_input_error(tmp_path):
     with pytest.raises(InputError, match="file not found"):
-        rf.figure_sweep(tmp_path / "nope.json", tmp_path / "x.html")
+        report.sweep.figure_sweep(tmp_path / "nope.json", tmp_path / "x.html")
     write_json(tmp_path / "e.json", {"ellipses": []})
     with pytest.raises(InputError, match="no ellipses"):
-        rf.figure_ellipses(tmp_path / "e.json", tmp_path / "x.png", tmp_path / "x.html")
+        report.ellipses.figure_ellipses(tmp_path / "e.json", tmp_path / "x.png", tmp_path / "x.html")
 
 
 def test_command_line(tmp_path):
@@ -206,11 +212,11 @@ def test_command_line(tmp_path):
 
 
 def test_fmt():
-    assert rf.fmt(None) == "–"
-    assert rf.fmt(True) == "yes"
-    assert rf.fmt(12345) == "12,345"
-    assert rf.fmt(0.1234567) == "0.123"
-    assert rf.fmt(2.0) == "2"
-    assert rf.fmt(2.5e-7) == "2.5e-07"
-    assert rf.fmt([1.0, 2.25]) == "[1, 2.25]"
-    assert json.loads(json.dumps(rf.fmt({"a": 1})))
+    assert report.html.fmt(None) == "–"
+    assert report.html.fmt(True) == "yes"
+    assert report.html.fmt(12345) == "12,345"
+    assert report.html.fmt(0.1234567) == "0.123"
+    assert report.html.fmt(2.0) == "2"
+    assert report.html.fmt(2.5e-7) == "2.5e-07"
+    assert report.html.fmt([1.0, 2.25]) == "[1, 2.25]"
+    assert json.loads(json.dumps(report.html.fmt({"a": 1})))

@@ -28,7 +28,7 @@ import yaml
 from conftest import REPO, env_with_venv
 
 SCAN = "data/synthetic_arm/arm_mesh.ply"
-ORTHOSIS = [sys.executable, "-m", "pipeline.cli"]
+ORTHOSIS = [sys.executable, "-m", "orthosis.cli"]
 CASE_REFUSAL = ("is not a plain folder name; expected 1 to 100 letters, digits, '_', '-' or '.', "
                 "not starting with '.' (outputs go to results/{case}/)")
 ENTRIES_TEXT = "images, points.ply, report.json, sparse"        # what reconstruct writes
@@ -106,7 +106,7 @@ def test_case_dotdot_is_refused_and_the_source_tree_is_untouched(project, tmp_pa
 
 def _main(project: Path, monkeypatch, capsys, *argv: str) -> tuple[int, str]:
     """``orthosis *argv`` run in this process from ``project``: (exit status, stderr)."""
-    from pipeline.cli import main
+    from orthosis.cli import main
 
     monkeypatch.chdir(project)
     capsys.readouterr()

@@ -58,7 +58,7 @@ def test_bounds_with_circles_of_known_circumference(group, smallest, largest, pa
 def test_bounds_are_the_documented_values():
     assert anth.SMALLEST_MIN_MM == {"adult": 120.0, "child": 75.0} and anth.LARGEST_MAX_MM == 450.0
     assert EllipseOptions().size_check == "adult" == anth.DEFAULT_GROUP
-    schema = yaml.safe_load((REPO / "pipeline/schemas/config.schema.yaml").read_text())
+    schema = yaml.safe_load((REPO / "workflow/schemas/config.schema.yaml").read_text())
     key = schema["properties"]["ellipses"]["properties"]["size_check"]
     assert key["default"] == "adult" and key["enum"] == list(anth.GROUPS)
 
@@ -103,7 +103,7 @@ def cone_cloud(r30_mm, r250_mm, n=40_000, seed=5):
 
 
 def _run_cli(tmp_path, cloud, group, source):
-    from pipeline.cli import main
+    from orthosis.cli import main
     from pipeline.io import write_points_ply
 
     path = tmp_path / "cropped.ply"
@@ -150,7 +150,7 @@ def test_report_block_and_ticket_open_with_the_scale(tmp_path):
 
     from fabrication.stage import run_fabrication
     from pipeline.io import write_json
-    from pipeline.report_figures import size_check_rst
+    from reconstruction.size_report import size_check_rst
     from test_fabrication_fixtures import CROP_NO_THUMB, write_inputs
 
     check = anth.size_check(circles([247.8, 158.7], [60, 205]), "adult",

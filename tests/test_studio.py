@@ -307,7 +307,7 @@ def test_dragging_the_base_plane_in_chromium_moves_the_crop(studio, page):
 
 @pytest.mark.parametrize("args, key", [(["--port", "0"], "--port"), (["--cloud-points", "0"], "--cloud-points")])
 def test_studio_refuses_bad_options_in_one_line(args, key, capsys):
-    from pipeline.cli import main
+    from orthosis.cli import main
 
     assert main(["studio", "--config", str(REPO / "configs" / "config.yaml"), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()

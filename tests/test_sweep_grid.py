@@ -94,7 +94,7 @@ def test_config_sweep_section_parses_as_the_rules_pass_it():
 
     repo = Path(__file__).resolve().parents[1]
     config = yaml.safe_load((repo / "configs/config.yaml").read_text())
-    validate(config, str(repo / "pipeline/schemas/config.schema.yaml"), set_default=True)
+    validate(config, str(repo / "workflow/schemas/config.schema.yaml"), set_default=True)
     d = {**config["sweep"], "tol_length_mm": config["design"]["tol_length_mm"],
          "tol_developability_deg": config["design"]["tol_developability_deg"], "design": {}}
     opts = SweepOptions.from_dict(d)
@@ -127,14 +127,14 @@ def test_gather_gets_the_hinge_keys_of_the_fabrication_section():
     import yaml
     from snakemake.utils import validate
 
-    from fabrication.hinge import HingeSpec
+    from mechanics.hinge import HingeSpec
 
     repo = Path(__file__).resolve().parents[1]
     config = yaml.safe_load((repo / "configs/config.yaml").read_text())
     config["fabrication"] = {"hinge": "membrane", "hinge_thickness_mm": 0.8, "crease_width_mm": 2.5, "thickness_mm": 4,
                              "materials": {"compliant": {"elongation_at_break_pct": 250, "safety_factor": 3,
                                                          "compression_allowable_pct": 20}}}
-    validate(config, str(repo / "pipeline/schemas/config.schema.yaml"), set_default=True)
+    validate(config, str(repo / "workflow/schemas/config.schema.yaml"), set_default=True)
     whole = HingeSpec.from_fabrication(config["fabrication"])
     assert SweepOptions.from_dict({"fabrication": config["fabrication"]}).hinge() == whole
     assert (whole.hinge_thickness_mm, whole.allowable_tensile_strain, whole.allowable_compressive_strain) == (0.8, 2.5 / 3, 0.2)

@@ -147,7 +147,7 @@ def table(n_rows=40, seed=0):
 
 
 def utilisation(valley_deg, mountain_deg, w=6.0, h=1.0, tension=2.2 / 4, compression=0.25):
-    """The default membrane hinge by hand (fabrication/hinge.py docstring): the largest share of an
+    """The default membrane hinge by hand (mechanics/hinge.py docstring): the largest share of an
     allowable at crease width w: mountain tension h|ψ|/w, valley compression h ψ/w, collision 2 h tan(ψ/2)/w."""
     v, m = np.radians(valley_deg), np.radians(mountain_deg)
     return np.maximum.reduce([h * m / w / tension, h * v / w / compression, 2 * h * np.tan(v / 2) / w])
@@ -214,7 +214,7 @@ def test_crease_metrics_match_the_hinge_by_hand_and_the_worst_crease():
     from design.ellipse_set import demo_forearm
     from design.select import crease_metrics
     from design.unfold import crease_fold_angles_deg
-    from fabrication.hinge import HingeSpec, crease_width_needed_mm, margin
+    from mechanics.hinge import HingeSpec, crease_width_needed_mm, margin
 
     spec = HingeSpec.from_fabrication({})
     cm = crease_metrics(np.array([30.0, 50.0]), np.array([140.0, 60.0]), spec, 6.0)

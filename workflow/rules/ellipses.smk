@@ -4,7 +4,7 @@
 # what sets the cloud's scale (the board, or the scan's unit): the stage records
 # it next to the arm's measured circumferences and stops when these are outside
 # human ranges (ellipses.size_check).  Captions are resolved relative to this
-# file, hence ../../report/.  scale_source_json comes from common.smk.
+# file, hence ../report/.  scale_source_json comes from common.smk.
 
 
 ELLIPSES_INPUTS = {"cloud": f"results/{CASE}/cropped.ply"}
@@ -19,12 +19,12 @@ rule ellipses:
         ellipses=f"results/{CASE}/ellipses.json",
         figure=report(
             f"results/{CASE}/figures/ellipses_cuts.png",
-            caption="../../report/ellipses_cuts.rst",
+            caption="../report/ellipses_cuts.rst",
             category="Ellipses",
         ),
         stack=report(
             f"results/{CASE}/figures/ellipses_stack.png",
-            caption="../../report/ellipses_stack.rst",
+            caption="../report/ellipses_stack.rst",
             category="Ellipses",
         ),
     params:

@@ -4,7 +4,7 @@
 # With design.select: auto the cuts, n and w come from the sweep's winner
 # (selected.json, written by rules/sweep.smk).  `params.options` carries the
 # whole design section, so changing any design.* value reruns this rule.
-# Captions are resolved relative to this file, hence ../../report/.
+# Captions are resolved relative to this file, hence ../report/.
 
 DESIGN_DIR = f"results/{CASE}/design"
 # ellipses.json and the reconstruction's whole cloud, whose arm body (the points near the
@@ -26,7 +26,7 @@ rule design:
         fold=f"{DESIGN_DIR}/crease_pattern.fold",
         figure=report(
             f"{DESIGN_DIR}/design.png",
-            caption="../../report/design_pattern.rst",
+            caption="../report/design_pattern.rst",
             category="Design",
         ),
     params:

@@ -4,7 +4,7 @@
 # stages then read landmarks.json for those keys (CROP_INPUTS, landmarks_arg: common.smk).
 # CASE and config come from the Snakefile, section_json from common.smk.  The
 # params carry whole config sections, so changing any of their keys reruns the rule.  Captions
-# are resolved relative to this file, hence ../../report/.
+# are resolved relative to this file, hence ../report/.
 
 
 rule reconstruct:
@@ -40,7 +40,7 @@ rule landmarks:
         landmarks=LANDMARKS_JSON,
         figure=report(
             f"results/{CASE}/figures/landmarks.png",
-            caption="../../report/reconstruction_landmarks.rst",
+            caption="../report/reconstruction_landmarks.rst",
             category="Reconstruction",
         ),
     params:
@@ -72,7 +72,7 @@ rule crop:
         record=f"results/{CASE}/crop.json",
         figure=report(
             f"results/{CASE}/figures/crop.png",
-            caption="../../report/reconstruction_crop.rst",
+            caption="../report/reconstruction_crop.rst",
             category="Reconstruction",
         ),
     params:

@@ -7,7 +7,7 @@
 # carries the whole fabrication section (any change reruns the rule); the crop stage's
 # crop.json and thumb.ply place the thumb hole (its "thumb" plane and the points beyond it).  ellipses.json gives
 # the ticket its first section: the scale (board or scan unit) and the arm's circumferences.
-# Captions resolve relative to this file, hence ../../report/.
+# Captions resolve relative to this file, hence ../report/.
 
 FAB_DIR = f"results/{CASE}/fabrication"
 FAB_RIGID = config["fabrication"]["materials"]["rigid"]["name"]
@@ -31,12 +31,12 @@ rule fabricate:
         stl_compliant=f"{FAB_DIR}/creases_{FAB_COMPLIANT}.stl",
         render=report(
             f"{FAB_DIR}/render.png",
-            caption="../../report/fabrication_render.rst",
+            caption="../report/fabrication_render.rst",
             category="Fabrication",
         ),
         folded=report(
             f"{FAB_DIR}/folded_on_arm.png",
-            caption="../../report/fabrication_folded.rst",
+            caption="../report/fabrication_folded.rst",
             category="Fabrication",
         ),
     params:

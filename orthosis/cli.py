@@ -48,7 +48,7 @@ register("sweep-figures", "design.sweep_cli_figures", "draw the sweep's figures 
 register("fabricate", "fabrication.cli", "embody the crease pattern and write the multi-material 3MF")
 register("coupon", "fabrication.coupon",
          "a small 3MF of test strips with the case's most demanding creases, to fold by hand first")
-register("figure", "pipeline.report_figures", "draw the report's figures and metric tables from stage outputs")
+register("figure", "report.cli", "draw the report's figures and metric tables from stage outputs")
 register("board", "reconstruction.board_print", "write the config's ChArUco board at 1:1 scale for printing")
 register("studio", "studio.cli", "the case in the browser: change the design live, save its config, print it")
 

@@ -115,17 +115,17 @@ rule sweep_figures:
     output:
         violations=report(
             f"{SWEEP_DIR}/violations.png",
-            caption="../../report/sweep_violations.rst",
+            caption="../report/sweep_violations.rst",
             category="Design space",
         ),
         counts=report(
             f"{SWEEP_DIR}/filter_counts.png",
-            caption="../../report/sweep_counts.rst",
+            caption="../report/sweep_counts.rst",
             category="Design space",
         ),
         top=report(
             f"{SWEEP_DIR}/top_designs.png",
-            caption="../../report/sweep_top.rst",
+            caption="../report/sweep_top.rst",
             category="Design space",
         ),
     params:

@@ -1,11 +1,11 @@
 # Report figures the stages do not draw themselves: a render of the reconstructed
 # cloud, the ellipse residuals, the folded design on the arm and its crease pattern,
 # tables of each stage's metrics, the top designs of the sweep and the print ticket.
-# All come from `orthosis figure ...` (pipeline/report_figures.py) and only read stage
+# All come from `orthosis figure ...` (report/*.py) and only read stage
 # outputs.  They go into `snakemake --report` (make report) under the categories
 # Reconstruction, Ellipses, Design, Design space and Fabrication, next to the
 # stages' own figures.  CASE, json and config come from the Snakefile.
-# Captions resolve relative to this file, hence ../../report/.
+# Captions resolve relative to this file, hence ../report/.
 
 REPORT_FIG = f"results/{CASE}/figures"
 
@@ -17,12 +17,12 @@ rule report_reconstruction:
     output:
         cloud=report(
             f"{REPORT_FIG}/reconstruction_cloud.png",
-            caption="../../report/report_reconstruction_cloud.rst",
+            caption="../report/report_reconstruction_cloud.rst",
             category="Reconstruction",
         ),
         metrics=report(
             f"{REPORT_FIG}/reconstruction_metrics.html",
-            caption="../../report/report_reconstruction_metrics.rst",
+            caption="../report/report_reconstruction_metrics.rst",
             category="Reconstruction",
         ),
     threads: 1
@@ -42,12 +42,12 @@ rule report_ellipses:
     output:
         residuals=report(
             f"{REPORT_FIG}/ellipses_residuals.png",
-            caption="../../report/report_ellipses_residuals.rst",
+            caption="../report/report_ellipses_residuals.rst",
             category="Ellipses",
         ),
         metrics=report(
             f"{REPORT_FIG}/ellipses_metrics.html",
-            caption="../../report/report_ellipses_metrics.rst",
+            caption="../report/report_ellipses_metrics.rst",
             category="Ellipses",
         ),
         # the scale (board or scan unit) and the arm's circumferences: included at the top of
@@ -76,22 +76,22 @@ rule report_design:
     output:
         fit_map=report(
             f"{REPORT_FIG}/design_fit_map.png",
-            caption="../../report/report_design_fit_map.rst",
+            caption="../report/report_design_fit_map.rst",
             category="Design",
         ),
         on_arm=report(
             f"{REPORT_FIG}/design_on_arm.png",
-            caption="../../report/report_design_on_arm.rst",
+            caption="../report/report_design_on_arm.rst",
             category="Design",
         ),
         crease=report(
             f"{REPORT_FIG}/design_crease_pattern.png",
-            caption="../../report/report_design_crease_pattern.rst",
+            caption="../report/report_design_crease_pattern.rst",
             category="Design",
         ),
         metrics=report(
             f"{REPORT_FIG}/design_metrics.html",
-            caption="../../report/report_design_metrics.rst",
+            caption="../report/report_design_metrics.rst",
             category="Design",
         ),
     threads: 1
@@ -113,7 +113,7 @@ rule report_sweep:
     output:
         table=report(
             f"{REPORT_FIG}/sweep_top_designs.html",
-            caption="../../report/report_sweep_table.rst",
+            caption="../report/report_sweep_table.rst",
             category="Design space",
         ),
     params:
@@ -136,7 +136,7 @@ rule report_fabrication:
     output:
         ticket=report(
             f"{REPORT_FIG}/fabrication_ticket.html",
-            caption="../../report/report_fabrication_ticket.rst",
+            caption="../report/report_fabrication_ticket.rst",
             category="Fabrication",
         ),
     threads: 1

@@ -374,7 +374,7 @@ properties:
         default: 3
         description: >
           smallest width of a crease between two panels; each crease is made as wide as its fold
-          angle needs for the strain allowables and collision (fabrication/hinge.py,
+          angle needs for the strain allowables and collision (mechanics/hinge.py,
           docs/fabrication_mechanics.md), never narrower than this.  0.5 to 10 mm:
           a narrower strip of flexible material between two rigid panels is below what a PolyJet
           print reliably separates; a wider one leaves the panels (edges of a few centimetres on

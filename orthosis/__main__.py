@@ -1,0 +1,7 @@
+"""``python -m orthosis``: the ``orthosis`` command."""
+
+import sys
+
+from orthosis.cli import main
+
+sys.exit(main())
