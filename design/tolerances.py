@@ -1,5 +1,6 @@
 """Numerical tolerances of the design package, in one place."""
 
+from pipeline.config import HEIGHT_MATCH_MM  # noqa: F401  (re-exported: design.ellipse_set)
 
 # -- envelope (Eq. 10b read as "the polygon envelopes its ellipse") ---------
 # Every gap between consecutive tangent eccentric angles lies in
@@ -39,7 +40,8 @@ LENGTH_REACH = 1.5         # sides shorter than this times tol_L are linearised;
 
 # -- geometry ------------------------------------------------------------------
 SIN_MIN = 1e-12            # guards 1/sin(alpha) in angle gradients of degenerate triangles
-HEIGHT_MATCH_MM = 1e-3     # a requested cut height matches a height of E within this
+# HEIGHT_MATCH_MM (a requested cut height matches a height of E within this) is defined once,
+# in pipeline.config (the config check needs it below design), and imported at the top.
 
 # -- flat development (design.unfold) -----------------------------------------
 FLAT_MAX_STRAIN_TARGET = 0.01   # the issue's target: flat vs folded edge lengths within 1 %

@@ -38,7 +38,8 @@ def plot_cuts(points_mm: np.ndarray, result: dict, path: str | os.PathLike, n_cu
     """Cuts at ``n_cuts`` heights spread over E: slice points, fitted ellipse, centre and axes."""
     from matplotlib.figure import Figure
 
-    from reconstruction.ellipse_fit import OUTSIDE_TOL_MM, signed_distances
+    from reconstruction.ellipse_fit import signed_distances
+    from reconstruction.tolerances import OUTSIDE_TOL_MM
     from reconstruction.ellipses import Slicer
 
     band = result["options"]["band_mm"]

@@ -36,6 +36,7 @@ from pipeline.config import section_defaults, validate_section
 from pipeline.errors import InputError
 from pipeline.options import typed
 from reconstruction import ellipse_fit as ef
+from reconstruction import tolerances as tol
 from reconstruction.anthropometry import ellipse_circumference_mm
 
 MIN_FITTED_SHARE = 0.5       # fewer fitted slices than this share of those tried: the stage stops (InputError)
@@ -155,9 +156,9 @@ def _rejection(fit: ef.EllipseFit) -> str | None:
         return "fit failed: non-finite parameters"
     if not fit.converged:
         return f"fit failed: not converged after {fit.iterations} iterations"
-    if fit.b < ef.MIN_VALID_SEMI_AXIS_MM:
+    if fit.b < tol.MIN_VALID_SEMI_AXIS_MM:
         return (f"fit failed: degenerate ellipse, minor semi-axis {fit.b:.3g} mm < "
-                f"{ef.MIN_VALID_SEMI_AXIS_MM:g} mm")
+                f"{tol.MIN_VALID_SEMI_AXIS_MM:g} mm")
     if any(name.startswith(("a_", "b_")) for name in fit.at_bound):
         return f"fit failed: semi-axis pinned to the Eq. 3 bound ({', '.join(fit.at_bound)}); points nearly straight"
     if fit.at_bound:
@@ -230,8 +231,8 @@ def fit_ellipse_set(points_mm: np.ndarray, options: EllipseOptions) -> dict[str,
     return {
         "convention": CONVENTION,
         "method": ("orthogonal-distance fit (exact Eberly foot points, Levenberg-Marquardt, Cauchy loss "
-                   f"{ef.ROBUST_SCALE_MM:g} mm, {BAND_WEIGHTING} band weights"
-                   + (f", outside points x{ef.ENCLOSE_WEIGHT:g}" if options.enclose else "")
+                   f"{tol.ROBUST_SCALE_MM:g} mm, {BAND_WEIGHTING} band weights"
+                   + (f", outside points x{tol.ENCLOSE_WEIGHT:g}" if options.enclose else "")
                    + ") from a Halir-Flusser start; Eq. 3 box bounds"),
         "options": options.to_dict(),
         "n_points_cloud": int(len(pts)),

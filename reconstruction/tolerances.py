@@ -73,3 +73,28 @@ OUTLIER_STD_RATIO = 2.5
 CLUSTER_VOXEL_MM = 2.0             # DBSCAN runs on a voxel grid of this size
 CLUSTER_EPS_MM = 6.0
 CLUSTER_MIN_POINTS = 5
+
+# --- ellipse fit (reconstruction.ellipse_fit) -------------------------------
+FOOT_MAX_ITER = 40            # Newton steps for the foot point; typically 3-6 are used
+FOOT_REL_TOL = 1e-13          # relative step of Eberly's sigma at which a foot point is converged
+FOOT_AXIS_FLOOR = 1e-12       # |u| floor (relative to the minor semi-axis): avoids the on-axis special case
+LM_MAX_ITER = 100             # Levenberg-Marquardt iterations per start
+LM_LAMBDA0 = 1e-4             # initial Marquardt damping (relative to diag(J^T W J))
+LM_LAMBDA_UP = 8.0            # damping factor after a rejected step
+LM_LAMBDA_DOWN = 0.1          # ... and after an accepted one (the start is good: trust Gauss-Newton)
+LM_LAMBDA_MIN = 1e-12
+LM_LAMBDA_MAX = 1e10          # damping at which no decrease is possible any more: converged
+LM_COST_RTOL = 1e-10          # relative cost decrease below which the fit is converged
+LM_STEP_TOL_MM = 1e-5         # parameter step (mm; theta counted as theta * a) below which converged
+ROBUST_SCALE_MM = 1.0         # Cauchy loss scale: residuals well below it count as least squares
+START_SCALE_FACTOR = 3.0      # first-pass scale = this x median |d| at the start, when above ROBUST_SCALE_MM
+ENCLOSE_WEIGHT = 10.0         # weight of points outside the ellipse when ``enclose`` is on
+OUTSIDE_TOL_MM = 1e-3         # a point counts as outside when its signed distance exceeds this
+MIN_SEMI_AXIS_MM = 1e-3       # lower box bound of a, b during the fit (Eq. 3 says 0; keeps R^-1 finite)
+MIN_VALID_SEMI_AXIS_MM = 1.0  # a fit with a smaller minor semi-axis is degenerate and rejected
+BOUND_TOL_MM = 1e-6           # a parameter this close to an Eq. 3 bound is "at the bound"
+MAX_FIT_POINTS = 400          # slices are fitted on an evenly strided subset of at most this many points, ...
+POLISH_MAX_POINTS = 2500      # ... polished on at most this many, and their statistics use all points
+POLISH_MAX_ITER = 2           # at most this many LM steps of that polish (it starts next to the optimum) ...
+POLISH_STEP_TOL_MM = 1e-3     # ... and a slice stops polishing once a step moves it less than this
+CIRCLE_ELONGATION = 0.01      # the circle start is made 1 % elliptic along the principal axis (theta identifiable)
