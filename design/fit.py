@@ -1,7 +1,7 @@
 """Fit of the orthosis to the arm: how far the arm lies from the inner face, everywhere.
 
 The inner face of the orthosis is the folded tube itself (the sheet's z = 0 side, the side the
-membrane hinge lies on; fabrication/folded_solid.py stands every panel outside it).  Between
+compliant layer of a hinge kind with one lies on; fabrication/folded_solid.py stands every panel outside it).  Between
 two cuts its flat panels run straight, so an arm that bulges between the cuts pushes through
 them, and a polygon corner stands off the arm: both are measured here against the arm cloud,
 not against the ellipses.

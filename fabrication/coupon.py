@@ -30,6 +30,7 @@ from fabrication.embody import _body, check_bodies
 from fabrication.fold_check import crease_widths
 from design.fold_file import read_fold
 from mechanics.hinge import HingeSpec, crease_strains, margin
+from mechanics.hinges import hinge_kind
 from fabrication.label import block_size_mm, text_cross_section
 from fabrication.tolerances import CIRCLE_SEGMENTS
 from pipeline.errors import InputError
@@ -53,7 +54,7 @@ def label_lines(edge: int, fold_angle_deg: float) -> list[str]:
 
 def label_depth_mm(spec: HingeSpec) -> float:
     """LABEL_DEPTH_MM, at most half the rigid panel's thickness (t - h for a membrane hinge, t for full)."""
-    rigid = spec.thickness_mm - (spec.hinge_thickness_mm if spec.kind == "membrane" else 0.0)
+    rigid = spec.hinge.rigid_thickness_mm(spec.thickness_mm, spec.hinge_thickness_mm)
     return min(LABEL_DEPTH_MM, 0.5 * rigid)
 
 
@@ -104,7 +105,7 @@ def strip_bodies(x0_mm: float, width_mm: float, top_width_mm: float, spec: Hinge
     lo_y, hi_y = rim, rim + length
     xs = [(x0_mm + rim, x0_mm + rim + PANEL_MM), (x0_mm + rim + PANEL_MM + width_mm, x0_mm + total - rim)]
     set_back = 0.5 * (top_width_mm - width_mm)          # bevel of the wall along the crease
-    z_bottom = 0.0 if spec.kind == "full" else spec.hinge_thickness_mm
+    z_bottom = spec.compliant_layer_mm or 0.0          # the panels sit on the compliant layer, if any
     panels, hulls = [], []
     for k, (a, b) in enumerate(xs):
         panels.append(CrossSection.square((b - a, hi_y - lo_y)).translate((a, lo_y)))
@@ -136,7 +137,7 @@ def build_coupon(rows: list[dict], spec: HingeSpec):
     sheet = CrossSection.batch_boolean(sheets, OpType.Add) - CrossSection.batch_boolean(cuts, OpType.Add)
     panel_2d = CrossSection.batch_boolean(panels, OpType.Add) - CrossSection.batch_boolean(cuts, OpType.Add)
     t, h = spec.thickness_mm, spec.hinge_thickness_mm
-    if spec.kind == "full":
+    if spec.compliant_layer_mm is None:                 # compliant through the whole thickness
         p_solid = Manifold.extrude(panel_2d, t)
         c_solid = Manifold.extrude(sheet - panel_2d, t)
     else:
@@ -214,7 +215,7 @@ def coupon_markdown(c: dict) -> str:
     """The print shop's instructions for the coupon."""
     lines = ["# Fold test coupon", "",
              f"{len(c['strips'])} strips, {c['hinge']} hinge, sheet {c['thickness_mm']:g} mm"
-             + (f", membrane {c['hinge_thickness_mm']:g} mm" if c["hinge"] == "membrane" else "")
+             + hinge_kind(c["hinge"]).coupon_note(c["hinge_thickness_mm"])
              + ". Each strip's second panel carries an engraved label, two lines: E and the crease's edge "
              "index in the crease pattern's FOLD file, then M (mountain) or V (valley) and its fold angle in "
              "whole degrees; strip k also has k small holes in its first panel.", "",

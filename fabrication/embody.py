@@ -28,6 +28,7 @@ from manifold3d import CrossSection, JoinType, Manifold, OpType
 from fabrication.tolerances import (CIRCLE_SEGMENTS, CUT_CLEARANCE_MM, INTERSECTION_REL, MIN_EDGE_MM, MIN_PANEL_AREA_MM2,
                                     MIN_RIM_MM, UNION_REL)
 from design.fold_file import CreasePattern
+from mechanics.hinges import hinge_kind, hinge_kinds
 from pipeline.log import get_logger
 
 log = get_logger("fabrication.embody")
@@ -235,15 +236,18 @@ def _body(name: str, solid: Manifold, logger: logging.Logger = log) -> Body:
 def embody(pattern: CreasePattern, crease_width_mm, thickness_mm: float,
            sheet_cuts: CrossSection | None = None, panel_cuts: CrossSection | None = None,
            logger: logging.Logger = log, hinge_thickness_mm: float | None = None,
-           top_width_mm=None) -> Embodiment:
+           top_width_mm=None, hinge: str | None = None) -> Embodiment:
     """Build the rigid panel body and the compliant crease body.
 
     crease_width_mm: width w of every crease, a scalar or (E,) per edge (border edges: the
     compliant rim along the sheet border is half their width).  Panels are inset from every
     face side by half the width of the crease along it.
-    hinge_thickness_mm: None for the paper's full-thickness joint (both bodies 0 <= z <= t,
-    vertical walls); h < t for a membrane hinge: the compliant body is the whole sheet,
-    0 <= z <= h, and the panels sit on it, h <= z <= t, with open grooves between them.
+    hinge_thickness_mm: the compliant layer under the panels, the hinge kind's
+    compliant_layer_mm (mechanics/hinges): None for the paper's full-thickness joint (both
+    bodies 0 <= z <= t, vertical walls); h < t for a membrane hinge: the compliant body is the
+    whole sheet, 0 <= z <= h, and the panels sit on it, h <= z <= t, with open grooves between them.
+    hinge: the kind's name for checks["hinge"]; None: the first registered kind (mechanics/hinges)
+    with this cross-section (a compliant layer or none).
     top_width_mm: (E,) or scalar, membrane only: the groove width at the panels' top face
     (>= crease_width_mm); wider than the bottom, the panel walls are bevelled (each panel is
     the convex hull of its bottom and top inset triangles).
@@ -316,7 +320,9 @@ def embody(pattern: CreasePattern, crease_width_mm, thickness_mm: float,
     body_c = _body("creases", c_solid, logger)
     checks = check_bodies(body_p.manifold, body_c.manifold)
     crease = pattern.assignment != "B"
-    checks.update({"hinge": "membrane" if membrane else "full", "hinge_thickness_mm": h,
+    if hinge is None:
+        hinge = next(k for k in hinge_kinds() if (hinge_kind(k).compliant_layer_mm(t, h) is not None) == membrane)
+    checks.update({"hinge": hinge, "hinge_thickness_mm": h,
                    "crease_width_min_mm": float(widths[crease].min()) if crease.any() else float(widths.min()),
                    "crease_width_max_mm": float(widths[crease].max()) if crease.any() else float(widths.max()),
                    "bevelled_creases": int((tops > widths + 1e-9)[crease].sum()),

@@ -146,7 +146,7 @@ def failure_message(idx, psi, w, tens, comp, coll_w, need, ok, spec: HingeSpec, 
         return (f"{head} folds flat onto itself: its panels collide at any width; expected a design without "
                 f"180 deg valleys (design.polygon_degree, design.heights_mm)")
     width_fix = (f"expected a crease width >= {need[k]:.2f} mm (fabrication.crease_width_mm, now {w[k]:.2f} mm here)"
-                 + ("" if spec.kind == "membrane" else ", or fabrication.hinge: membrane"))
+                 + spec.hinge.width_hint)
     if tens[k] > spec.allowable_tensile_strain + STRAIN_TOL:
         return (f"{head} stretches the crease material to {100 * tens[k]:.0f} % at width {w[k]:.2f} mm, allowed "
                 f"{100 * spec.allowable_tensile_strain:.0f} % (elongation at break {100 * eab:.0f} % / "

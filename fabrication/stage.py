@@ -90,7 +90,7 @@ COMPLIANT = _material(_FAB["materials"]["compliant"])
 class FabricationOptions:
     """Config section ``fabrication`` (workflow/schemas/config.schema.yaml, which checks it and holds
     its defaults).  crease_width_mm: the smallest crease width (each crease gets what its fold
-    needs); hinge full | membrane (mechanics/hinge.py) with membrane thickness hinge_thickness_mm;
+    needs); hinge: a kind of mechanics/hinges (full | membrane) with membrane thickness hinge_thickness_mm;
     arm_intrusion_tolerance_mm None: the design's max_protrusion_mm; fold_check warn | error;
     patient_label: written to the 3MF and ticket only when set; render: write the renders."""
 
@@ -257,7 +257,7 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
     cuts = [c for c in (hole, closure) if c is not None]
     sheet_cuts = CrossSection.batch_boolean(cuts, OpType.Add) if cuts else None
     emb = embody(pattern, widths, t, sheet_cuts, panel_cuts,
-                 hinge_thickness_mm=spec.hinge_thickness_mm if spec.kind == "membrane" else None, top_width_mm=tops)
+                 hinge_thickness_mm=spec.compliant_layer_mm, top_width_mm=tops, hinge=spec.kind)
     t_fs = time.perf_counter()
     solid, folded = folded_solid_check(pattern, emb, points, tol)
     solid["arm_intrusion_tolerance_key"] = tol_key

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from mechanics.hinges import hinge_kind
 from pipeline.io import atomic_path, write_json
 
 SUPPORT_RATIONALE = (
@@ -150,11 +151,8 @@ def ticket_markdown(t: dict) -> str:
               f"(margin {p['margin_mm']:g} mm)", "",
               "## Supports", "", t["supports"]["why"], "",
               "## Embodiment", "",
-              f"- {t['embodiment'].get('hinge', 'full')} hinge: " + (
-                  f"a {t['embodiment']['hinge_thickness_mm']:g} mm compliant membrane on the inner (arm) side under "
-                  f"the whole sheet, rigid panels on it, open grooves between them (they open upwards: no support)"
-                  if t["embodiment"].get("hinge") == "membrane" else
-                  "compliant material through the whole thickness between the panels (the paper's strained joint)"),
+              f"- {t['embodiment'].get('hinge', 'full')} hinge: "
+              + hinge_kind(t["embodiment"].get("hinge", "full")).ticket_sentence(t["embodiment"]),
               f"- sheet thickness {t['fabrication_options']['thickness_mm']:g} mm, thickened towards the outer side "
               f"(top = outer side); crease widths {t['embodiment']['crease_width_min_mm']:.2f} to "
               f"{t['embodiment']['crease_width_max_mm']:.2f} mm, each as wide as its fold needs "

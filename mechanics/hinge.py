@@ -7,6 +7,9 @@ Cross-section perpendicular to a crease (the pattern frame, z = 0 the inner, arm
 thickness t towards the outer side +z).  Two rigid panels are hinged by compliant material
 bridging a gap of width w:
 
+Each kind is one module of mechanics/hinges (:func:`mechanics.hinges.hinge_kind`); the two
+there now:
+
 * ``full`` (the paper's strained joint): compliant material through the whole thickness,
   0 <= z <= t, between vertical panel walls.  Hinge thickness H = t.
 * ``membrane``: a compliant layer 0 <= z <= h (H = h, ``fabrication.hinge_thickness_mm``)
@@ -56,11 +59,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mechanics.hinges import CONTACT_CLEARANCE_MM, HingeKind, hinge_kind, hinge_kinds
 from pipeline.errors import InputError
 
-HINGES = ("full", "membrane")
-CONTACT_CLEARANCE_MM = 0.2   # valley walls are this much further apart than exact contact at the design angle:
-                             # PolyJet feature tolerance and the foldable form's 0.5 % edge strain budget
+__all__ = ["CONTACT_CLEARANCE_MM", "DEFAULTS", "HINGES", "HingeSpec", "collision_width_mm", "crease_strains",
+           "crease_width_needed_mm", "groove_top_width_mm", "margin"]
+
+HINGES = hinge_kinds()      # the registered kinds (mechanics/hinges)
 
 def _schema_defaults() -> dict:
     """The hinge model's inputs as the config schema's fabrication section defaults them."""
@@ -80,8 +85,9 @@ DEFAULTS = _schema_defaults()
 class HingeSpec:
     """The hinge cross-section and the crease material's allowables.
 
-    kind: 'full' | 'membrane'; thickness_mm: sheet / panel thickness t (mm);
-    hinge_thickness_mm: compliant thickness H that bends (membrane h; = t for 'full');
+    kind: a registered hinge kind's name (mechanics/hinges: 'full', 'membrane'); thickness_mm:
+    sheet / panel thickness t (mm); hinge_thickness_mm: compliant thickness H that bends (the
+    kind's bending_thickness_mm: membrane h, full t);
     min_width_mm: smallest crease width (``fabrication.crease_width_mm``);
     allowable_tensile_strain, allowable_compressive_strain: fractions (0.55 = 55 %).
     """
@@ -94,28 +100,33 @@ class HingeSpec:
     allowable_compressive_strain: float
 
     def __post_init__(self):
-        if self.kind not in HINGES:
-            raise InputError(f"fabrication.hinge: {self.kind!r} is not accepted; expected one of {', '.join(HINGES)}")
+        hinge = hinge_kind(self.kind)         # InputError naming the registered kinds
         for key, v in (("thickness_mm", self.thickness_mm), ("hinge_thickness_mm", self.hinge_thickness_mm),
                        ("crease_width_mm", self.min_width_mm)):
             if not (np.isfinite(v) and v > 0):
                 raise InputError(f"fabrication.{key}: {v!r} is not accepted; expected a positive number of mm")
-        if self.kind == "membrane" and not self.hinge_thickness_mm < self.thickness_mm:
-            raise InputError(f"fabrication.hinge_thickness_mm: {self.hinge_thickness_mm:g} is not accepted with "
-                             f"hinge membrane; expected a membrane thinner than fabrication.thickness_mm "
-                             f"({self.thickness_mm:g} mm)")
-        if self.kind == "full" and self.hinge_thickness_mm != self.thickness_mm:
-            raise InputError("HingeSpec: a full hinge bends through the whole thickness; expected "
-                             "hinge_thickness_mm == thickness_mm")
+        hinge.validate(self.thickness_mm, self.hinge_thickness_mm)
+        hinge.validate_spec(self.thickness_mm, self.hinge_thickness_mm)
         for key, v in (("allowable tensile strain", self.allowable_tensile_strain),
                        ("allowable compressive strain", self.allowable_compressive_strain)):
             if not (np.isfinite(v) and v > 0):
                 raise InputError(f"fabrication.materials.compliant: {key} {v!r} is not accepted; expected > 0")
 
     @property
+    def hinge(self) -> HingeKind:
+        """The kind (mechanics/hinges) this spec's ``kind`` names."""
+        return hinge_kind(self.kind)
+
+    @property
     def collision_height_mm(self) -> float:
         """Height H_c of the wall corner that limits the crease width (t full, h membrane: bevelled walls)."""
-        return self.thickness_mm if self.kind == "full" else self.hinge_thickness_mm
+        return self.hinge.collision_height_mm(self.thickness_mm, self.hinge_thickness_mm)
+
+    @property
+    def compliant_layer_mm(self) -> float | None:
+        """Thickness of the compliant layer under the panels (membrane h), None when the compliant
+        material fills the gap through the whole thickness (full): fabrication.embody's hinge_thickness_mm."""
+        return self.hinge.compliant_layer_mm(self.thickness_mm, self.hinge_thickness_mm)
 
     @classmethod
     def from_fabrication(cls, section: dict | None) -> "HingeSpec":
@@ -126,7 +137,7 @@ class HingeSpec:
         s = validate_section("fabrication", section)
         comp = s["materials"]["compliant"]
         kind, t = s["hinge"], float(s["thickness_mm"])
-        h = t if kind == "full" else float(s["hinge_thickness_mm"])
+        h = hinge_kind(kind).bending_thickness_mm(t, float(s["hinge_thickness_mm"]))
         eab = float(comp["elongation_at_break_pct"]) / 100.0
         return cls(kind, t, h, float(s["crease_width_mm"]), eab / float(comp["safety_factor"]),
                    float(comp["compression_allowable_pct"]) / 100.0)
@@ -162,14 +173,9 @@ def crease_width_needed_mm(fold_angle_deg, spec: HingeSpec) -> np.ndarray:
 def groove_top_width_mm(fold_angle_deg, width_mm, spec: HingeSpec) -> np.ndarray:
     """(E,) mm: the gap between the panels' top edges (z = t).  ``full``: the width itself
     (vertical walls).  ``membrane``: for a valley max(w, 2 t tan(ψ/2) + c), the bevel that lets
-    the top corners meet at the design angle; for a mountain w."""
+    the top corners meet at the design angle; for a mountain w.  (The kind's groove_top_width_mm.)"""
     w = np.broadcast_to(np.asarray(width_mm, dtype=np.float64), np.shape(fold_angle_deg))
-    if spec.kind == "full":
-        return np.array(w, dtype=np.float64)
-    psi = _psi_rad(fold_angle_deg)
-    half = np.clip(0.5 * psi, 0.0, 0.5 * np.pi * 0.999)     # a 180° valley is refused by the width check
-    top = np.where(psi > 0.0, 2.0 * spec.thickness_mm * np.tan(half) + CONTACT_CLEARANCE_MM, 0.0)
-    return np.maximum(w, top)
+    return spec.hinge.groove_top_width_mm(_psi_rad(fold_angle_deg), w, spec)
 
 
 def crease_strains(fold_angle_deg, width_mm, spec: HingeSpec) -> tuple[np.ndarray, np.ndarray]:

@@ -271,9 +271,13 @@ def _check_ellipses(ell: dict, section: str = "ellipses") -> None:
 
 
 def _check_fabrication(fab: dict, section: str = "fabrication") -> None:
-    if fab["hinge"] == "membrane" and fab["hinge_thickness_mm"] >= fab["thickness_mm"]:
+    # the hinge kinds live above this floor (mechanics/hinges, whose validate() says the same); the
+    # schema's fabrication.hinge x-thinner-than-sheet lists the kinds whose hinge_thickness_mm is a
+    # layer under the panels, so a whole config is refused before any stage runs
+    hinge = config_schema()["properties"]["fabrication"]["properties"]["hinge"]
+    if fab["hinge"] in hinge.get("x-thinner-than-sheet", ()) and fab["hinge_thickness_mm"] >= fab["thickness_mm"]:
         raise InputError(f"{section}.hinge_thickness_mm: {fab['hinge_thickness_mm']:g} is not accepted with hinge "
-                         f"membrane; expected a membrane thinner than {section}.thickness_mm ({fab['thickness_mm']:g} mm)")
+                         f"{fab['hinge']}; expected a membrane thinner than {section}.thickness_mm ({fab['thickness_mm']:g} mm)")
     tol = fab["arm_intrusion_tolerance_mm"]
     if tol is not None and tol >= fab["thickness_mm"]:
         raise InputError(f"{section}.arm_intrusion_tolerance_mm: {tol:g} is not accepted; expected less than "

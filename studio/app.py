@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from mechanics.hinges import hinge_kinds
 from pipeline.errors import InputError
 from pipeline.log import get_logger
 from studio.case import Case
@@ -333,7 +334,7 @@ class Studio:
             self.crease_w = g.add_number("crease width (mm)", initial_value=float(fab["crease_width_mm"]), min=0.1,
                                          step=0.1)
             self.thick = g.add_number("thickness (mm)", initial_value=float(fab["thickness_mm"]), min=0.1, step=0.1)
-            self.hinge = g.add_dropdown("hinge", ["membrane", "full"], initial_value=fab["hinge"])
+            self.hinge = g.add_dropdown("hinge", list(hinge_kinds()), initial_value=fab["hinge"])
             self.hinge_t = g.add_number("hinge thickness (mm)", initial_value=float(fab["hinge_thickness_mm"]),
                                         min=0.1, step=0.1)
         with g.add_folder("Crop", expand_by_default=False):

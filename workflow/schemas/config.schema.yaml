@@ -390,7 +390,8 @@ properties:
           a thicker one creases of a few millimetres cannot fold (a valley fold closes at
           2 atan(w / 2t)) while the part's mass grows to the better part of a kilogram
       hinge:
-        enum: [membrane, full]
+        enum: [membrane, full]              # the kinds of mechanics/hinges (tests/test_hinge_registry.py)
+        x-thinner-than-sheet: [membrane]    # kinds whose hinge_thickness_mm must be below thickness_mm
         default: membrane
         description: >
           hinge cross-section (docs/fabrication_mechanics.md).  membrane: a thin compliant layer of
