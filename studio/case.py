@@ -24,10 +24,10 @@ import numpy as np
 import yaml
 
 from pipeline.errors import InputError
+from stagegraph import AUTO, crop_is_auto, range_is_auto  # noqa: F401 (studio's names for them)
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEFILE = REPO / "Snakefile"
-AUTO = "auto"
 STEPS_RE = re.compile(r"(\d+) of (\d+) steps \((\d+)%\) done")
 
 
@@ -44,14 +44,6 @@ def read_points(path: Path) -> np.ndarray:
     if pts.ndim != 2 or pts.shape[1] != 3 or not len(pts):
         raise InputError(f"{path}: no points could be read (expected the reconstruction's PLY cloud)")
     return pts
-
-
-def crop_is_auto(crop) -> bool:
-    return crop == AUTO or any(crop.get(k, AUTO) == AUTO for k in ("base_mm", "planes"))
-
-
-def range_is_auto(ellipses: dict) -> bool:
-    return any(ellipses.get(k, AUTO) == AUTO for k in ("from_mm", "to_mm"))
 
 
 @dataclass

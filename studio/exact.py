@@ -1,8 +1,8 @@
 """The exact design and the print: the workflow's own stage commands on the studio's config.
 
 Save writes :func:`studio.live.config_for` of the state; the exact build runs, on that config,
-the same ``orthosis`` commands with the same arguments as the Snakemake rules
-(workflow/rules/*.smk), in a shadow results folder,
+the same ``orthosis`` commands with the same arguments as the Snakemake rules, both taken from
+the stage graph (:mod:`stagegraph`), in a shadow results folder,
 
     results/{case}/studio/{crop}/results/{case}/...      ({crop}: "case", or "crop-<hash>" when edited)
 
@@ -16,7 +16,6 @@ ellipses.json is linked; an edited crop reruns ``orthosis crop`` and ``orthosis 
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -27,7 +26,9 @@ from pathlib import Path
 from collections.abc import Callable
 
 from pipeline.errors import InputError
-from studio.case import Case, crop_is_auto, range_is_auto
+import stagegraph
+from stagegraph import crop_is_auto, range_is_auto
+from studio.case import Case
 
 # log lines of `orthosis fabricate` in the order it writes them, for the progress bar
 FAB_STEPS = (("crease pattern", "reading the crease pattern"), ("fold check", "fold check"),
@@ -35,20 +36,6 @@ FAB_STEPS = (("crease pattern", "reading the crease pattern"), ("fold check", "f
              ("3MF", "3MF written and read back"), ("fabrication:", "STLs, ticket and renders"))
 DESIGN_STEPS = (("design:", "optimising"), ("optimised in", "fitting to the arm"), ("fit to the arm", "fitted"),
                 ("flat development", "developing flat"), ("wrote", "written"))
-
-
-def _sj(node) -> str:
-    """common.smk's section_json: canonical compact JSON."""
-    return json.dumps(node, sort_keys=True, separators=(",", ":"))
-
-
-def scale_source_json(config: dict) -> str:
-    inp = config["input"]
-    if inp.get("scan"):
-        source = {"kind": "scan", "scan_units": inp.get("scan_units", "mm")}
-    else:
-        source = {"kind": "board", "board": config["board"]}
-    return _sj(source)
 
 
 class Stopped(Exception):
@@ -104,7 +91,7 @@ class Runner:
             log_name: str = "studio.log") -> None:
         """``orthosis --log logs/{log_name} ARGS`` in cwd; InputError with its error line when it fails,
         Stopped when :meth:`stop` ended it."""
-        exe = [sys.executable, "-m", "orthosis.cli", "--log", f"logs/{log_name}", *args]
+        exe = [sys.executable, "-m", "orthosis", "--log", f"logs/{log_name}", *args]
         env = dict(os.environ)       # the stage limits its BLAS to one thread itself (orthosis.cli.one_blas_thread)
         env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + (os.pathsep + env["PYTHONPATH"]
                                                                          if env.get("PYTHONPATH") else "")
@@ -135,49 +122,48 @@ class Runner:
             raise RuntimeError(f"orthosis {args[0]} failed ({last.strip()}); see {cwd / 'logs' / log_name}")
 
 
+def _stage_command(stage: str, shadow: Shadow, config: dict, leave_out: tuple[str, ...] = ()) -> list[str]:
+    """The stage graph's command for ``stage`` on the shadow's files (paths relative to its root), the
+    outputs named in ``leave_out`` (figures the studio does not show) left out."""
+    s = stagegraph.STAGES[stage]
+    inputs = stagegraph.paths(s.inputs(config), shadow.case.name)
+    outputs = {k: v for k, v in stagegraph.paths(s.outputs(config), shadow.case.name).items() if k not in leave_out}
+    return stagegraph.command(stage, config, inputs, outputs)
+
+
 def build_ellipses(shadow: Shadow, config: dict, runner: Runner, generation: int, report=lambda s, t: None) -> None:
-    """rules/reconstruction.smk crop and rules/ellipses.smk ellipses in the shadow (edited crop)."""
-    r = shadow.rel
+    """The workflow's crop and ellipses stages in the shadow (edited crop), without their figures."""
     if not (shadow.results / "ellipses.json").is_file():
         report(0.1, "cropping the cloud")
-        runner.run(["crop", "--points", str(r / "reconstruction/points.ply"), "--out", str(r / "cropped.ply"),
-                    "--thumb", str(r / "thumb.ply"), "--record", str(r / "crop.json"),
-                    "--crop", _sj(config["crop"])], shadow.root, generation, log_name="crop.log")
+        runner.run(_stage_command("crop", shadow, config, ("figure",)), shadow.root, generation, log_name="crop.log")
         report(0.5, "fitting the ellipse stack")
-        runner.run(["ellipses", "--cloud", str(r / "cropped.ply"), "--out", str(r / "ellipses.json"),
-                    "--options", _sj(config["ellipses"]), "--scale-source", scale_source_json(config)],
-                   shadow.root, generation, log_name="ellipses.log")
+        runner.run(_stage_command("ellipses", shadow, config, ("figure", "stack")), shadow.root, generation,
+                   log_name="ellipses.log")
 
 
 def build_design(case: Case, config: dict, crop_key: str | None, runner: Runner, generation: int,
                  report: Callable = lambda s, t: None) -> tuple[Shadow, Path]:
-    """rules/design.smk's command on ``config`` (validated, select manual) -> (shadow, design dir)."""
+    """The workflow's design stage on ``config`` (validated, select manual) -> (shadow, design dir)."""
     shadow = Shadow(case, crop_key)
     shadow.prepare()
     if shadow.edited:
         build_ellipses(shadow, config, runner, generation, report)
-    r = shadow.rel
     out = shadow.results / "design"
     if out.exists():
         shutil.rmtree(out)
-    runner.run(["design", "--ellipses", str(r / "ellipses.json"), "--out-dir", str(r / "design"),
-                "--cloud", str(r / "reconstruction/points.ply"), "--options", json.dumps(config["design"], sort_keys=True)],
-               shadow.root, generation, DESIGN_STEPS, report, log_name="design.log")
+    runner.run(_stage_command("design", shadow, config), shadow.root, generation, DESIGN_STEPS, report,
+               log_name="design.log")
     return shadow, out
 
 
 def build_print(shadow: Shadow, config: dict, runner: Runner, generation: int,
                 report: Callable = lambda s, t: None) -> Path:
-    """rules/fabrication.smk's command on the shadow's design -> the fabrication folder."""
-    r = shadow.rel
+    """The workflow's fabrication stage on the shadow's design -> the fabrication folder."""
     out = shadow.results / "fabrication"
     if out.exists():
         shutil.rmtree(out)
-    args = ["fabricate", "--fold", str(r / "design/crease_pattern.fold"), "--design", str(r / "design/design.json"),
-            "--cloud", str(r / "cropped.ply"), "--thumb", str(r / "thumb.ply"), "--crop", str(r / "crop.json"),
-            "--ellipses", str(r / "ellipses.json"), "--out-dir", str(r / "fabrication"),
-            "--options", json.dumps({**config["fabrication"], "render": True}, sort_keys=True)]
-    runner.run(args, shadow.root, generation, FAB_STEPS, report, log_name="fabrication.log")
+    runner.run(_stage_command("fabricate", shadow, config), shadow.root, generation, FAB_STEPS, report,
+               log_name="fabrication.log")
     return out
 
 

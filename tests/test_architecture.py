@@ -18,8 +18,10 @@ BELOW: dict[str, set[str]] = {
     "design": {"pipeline", "mechanics", "reconstruction"},
     "fabrication": {"pipeline", "mechanics", "reconstruction", "design"},
     "report": {"pipeline", "mechanics", "reconstruction", "design", "fabrication"},
-    "studio": {"pipeline", "mechanics", "reconstruction", "design", "fabrication"},
-    "orthosis": {"pipeline", "mechanics", "reconstruction", "design", "fabrication", "report", "studio"},
+    # the stage graph: every stage's inputs, outputs and command (the rules and the studio use it)
+    "stagegraph": {"pipeline", "mechanics", "reconstruction", "design", "fabrication"},
+    "studio": {"pipeline", "mechanics", "reconstruction", "design", "fabrication", "stagegraph"},
+    "orthosis": {"pipeline", "mechanics", "reconstruction", "design", "fabrication", "report", "stagegraph", "studio"},
 }
 
 

@@ -2,8 +2,9 @@
 
 Runs tests/slurm/run_local_slurm.sh: installs Debian's slurm-wlm pieces, MUNGE
 and MariaDB if needed, starts a private one-node cluster, runs a 24-design
-sweep with `snakemake --workflow-profile profiles/slurm` and checks with sacct
-that the two shard jobs and the gather job completed on this node.  Needs root
+sweep of three cases with `snakemake --workflow-profile profiles/slurm` and checks with sacct
+that, for three cases in one invocation, the six shard jobs and three gather jobs
+completed on this node.  Needs root
 and a few minutes, so it runs only when asked for:
 
     ORTHOSIS_SLURM_TEST=1 .venv/bin/python -m pytest -m slurm tests/test_sweep_slurm.py
@@ -30,4 +31,4 @@ def test_sweep_runs_on_a_local_slurm_cluster():
                           text=True, timeout=900)
     print(proc.stdout[-4000:])
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "PASS: 2 shard jobs and 1 gather job COMPLETED" in proc.stdout
+    assert "PASS: 3 cases: 6 shard jobs and 3 gather jobs COMPLETED" in proc.stdout

@@ -203,18 +203,24 @@ log "cluster up: $(sinfo -h -o '%P %D %c cpus %m MB %t')"
 
 # -- 6. a small sweep through the Slurm executor -------------------------------------
 W="$D/work"
-mkdir -p "$W/results/sweep_demo"
-"$PYTHON" "$REPO/tests/slurm/synthetic_case.py" "$W/results/sweep_demo" >/dev/null
+# three cases in one invocation, as a case sheet runs them: each its own shards and gather
+CASE_NAMES="sweep_demo sweep_demo_b sweep_demo_c"
+for c in $CASE_NAMES; do
+    mkdir -p "$W/results/$c"
+    "$PYTHON" "$REPO/tests/slurm/synthetic_case.py" "$W/results/$c" >/dev/null
+done
 START="$(date +%Y-%m-%dT%H:%M:%S)"
-log "snakemake --workflow-profile profiles/slurm (24 designs in 2 shards + gather)"
+log "snakemake --workflow-profile profiles/slurm (3 cases: 24 designs in 2 shards + gather each)"
 # PYTHONPATH: the jobs import this checkout (also when the venv's editable install is stale)
 ( cd "$REPO" && PATH="$VENV_BIN:$PATH" PYTHONPATH="$REPO${PYTHONPATH:+:$PYTHONPATH}" \
     "$VENV_BIN/snakemake" -s tests/slurm/Snakefile --directory "$W" --configfile tests/slurm/config.yaml \
-    --workflow-profile profiles/slurm --slurm-logdir "$W/slurm_logs" --slurm-keep-successful-logs \
+    --config "cases=[${CASE_NAMES// /,}]" --workflow-profile profiles/slurm --slurm-logdir "$W/slurm_logs" --slurm-keep-successful-logs \
     --slurm-init-seconds-before-status-checks 5 --latency-wait 5 ) >"$D/log/snakemake.log" 2>&1 \
     || { tail -n 40 "$D/log/snakemake.log"; die "snakemake failed"; }
-for f in designs.csv selected.json violations.png filter_counts.png top_designs.png; do
-    [ -s "$W/results/sweep_demo/sweep/$f" ] || die "missing output sweep/$f"
+for c in $CASE_NAMES; do
+    for f in designs.csv selected.json violations.png filter_counts.png top_designs.png; do
+        [ -s "$W/results/$c/sweep/$f" ] || die "missing output $c/sweep/$f"
+    done
 done
 log "workflow finished; outputs present"
 
@@ -223,15 +229,15 @@ log "workflow finished; outputs present"
 SACCT=""
 for _ in $(seq 1 40); do
     SACCT="$(sacct -X -n -P -S "$START" -o JobIDRaw,State,ExitCode,NodeList,Account,Comment)"
-    [ "$(printf '%s\n' "$SACCT" | grep -c 'sweep_')" -ge 3 ] && \
+    [ "$(printf '%s\n' "$SACCT" | grep -c 'sweep_')" -ge 9 ] && \
         ! printf '%s\n' "$SACCT" | grep 'sweep_' | grep -qvE '\|COMPLETED\|' && break
     sleep 0.5
 done
 printf '%s\n' "$SACCT" | sed 's/^/    sacct: /'
 n_shard=$(printf '%s\n' "$SACCT" | grep -c 'rule_sweep_shard' || true)
 n_gather=$(printf '%s\n' "$SACCT" | grep -c 'rule_sweep_gather' || true)
-[ "$n_shard" -eq 2 ] || die "sacct shows $n_shard sweep_shard jobs; expected 2"
-[ "$n_gather" -eq 1 ] || die "sacct shows $n_gather sweep_gather jobs; expected 1"
+[ "$n_shard" -eq 6 ] || die "sacct shows $n_shard sweep_shard jobs; expected 6 (2 for each of 3 cases)"
+[ "$n_gather" -eq 3 ] || die "sacct shows $n_gather sweep_gather jobs; expected 3 (one a case)"
 bad=$(printf '%s\n' "$SACCT" | grep 'rule_sweep_' | awk -F'|' -v h="$HOST" '$2 != "COMPLETED" || $3 != "0:0" || $4 != h' || true)
 [ -z "$bad" ] || die "jobs not COMPLETED with exit 0:0 on $HOST: $bad"
-log "PASS: 2 shard jobs and 1 gather job COMPLETED (exit 0:0) on $HOST, per sacct"
+log "PASS: 3 cases: 6 shard jobs and 3 gather jobs COMPLETED (exit 0:0) on $HOST, per sacct"

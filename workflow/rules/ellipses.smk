@@ -1,37 +1,16 @@
-# Phase 1 (§3.1): slice the cropped cloud every ellipses.step_mm and fit the
-# ellipse set E (Eq. 1-4).  `params.options` carries the whole config section,
-# so changing any ellipses.* value reruns this rule.  `params.scale_source` says
-# what sets the cloud's scale (the board, or the scan's unit): the stage records
-# it next to the arm's measured circumferences and stops when these are outside
-# human ranges (ellipses.size_check).  Captions are resolved relative to this
-# file, hence ../report/.  scale_source_json comes from common.smk.
-
-
-ELLIPSES_INPUTS = {"cloud": f"results/{CASE}/cropped.ply"}
-if RANGE_AUTO:                       # from_mm / to_mm auto: the range of landmarks.json
-    ELLIPSES_INPUTS["landmarks"] = LANDMARKS_JSON
+# Phase 1 (§3.1): slice the cropped cloud every ellipses.step_mm and fit the ellipse set E
+# (Eq. 1-4).  The arguments carry the whole ellipses section (any change reruns the rule) and
+# what sets the cloud's scale (the board, or the scan's unit) for the size check.  Inputs,
+# outputs and arguments: the stage graph (stagegraph/).
 
 
 rule ellipses:
     input:
-        **ELLIPSES_INPUTS,
+        unpack(stage_inputs("ellipses")),
     output:
-        ellipses=f"results/{CASE}/ellipses.json",
-        figure=report(
-            f"results/{CASE}/figures/ellipses_cuts.png",
-            caption="../report/ellipses_cuts.rst",
-            category="Ellipses",
-        ),
-        stack=report(
-            f"results/{CASE}/figures/ellipses_stack.png",
-            caption="../report/ellipses_stack.rst",
-            category="Ellipses",
-        ),
+        **stage_outputs("ellipses"),
     params:
-        options=section_json("ellipses"),
-        scale_source=scale_source_json(),
-        figures_dir=lambda wildcards, output: os.path.dirname(output.figure),
-        landmarks=landmarks_arg,
+        args=stage_args("ellipses"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -39,9 +18,6 @@ rule ellipses:
     benchmark:
         benchmark_tsv("ellipses")
     log:
-        f"logs/{CASE}/ellipses.log",
+        stage_log("ellipses"),
     shell:
-        "orthosis --log {log} ellipses --cloud {input.cloud:q} --out {output.ellipses:q} "
-        "--figures-dir {params.figures_dir:q} --options {params.options:q} "
-        "--scale-source {params.scale_source:q} {params.landmarks}"
-
+        "orthosis --log {log} {params.args}"
