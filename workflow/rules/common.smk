@@ -57,3 +57,11 @@ def stage_log(stage):
 def benchmark_tsv(rule):
     """Where Snakemake's `benchmark:` of a rule goes (wall time, memory, I/O per run; a log, not an artefact)."""
     return f"logs/{{case}}/benchmarks/{rule}.tsv"
+
+
+def sweep_shard_runtime_min(wildcards):
+    """Runtime request per shard: 0.5 s a design (several times what one core of this workstation
+    needs), so a cluster job is not killed at its limit.  Override per site with
+    --set-resources sweep_shard:runtime=..."""
+    sweep = CASES[wildcards.case]["sweep"]
+    return 10 + int((sweep["limit"] or 36876) / int(sweep["shards"]) * 0.5 / 60)
