@@ -250,11 +250,32 @@ def _direct_starts(mean, scale, m) -> tuple[np.ndarray, np.ndarray]:
                    np.stack([zero, zero, g["n"]], -1)], -2)
     det = np.linalg.det(s3)
     ok = np.isfinite(det) & (np.abs(det) > 1e-12 * g["n"] ** 3)
+    a1, t, ok = direct_conics(s1, s2, s3, ok)
+    conic = np.concatenate((a1, np.einsum("kij,kj->ki", t, a1)), axis=1)
+    params, valid = conic_to_params(conic)
+    params[:, :2] = params[:, :2] * scale[:, None] + mean.T
+    params[:, 3:] *= scale[:, None]
+    return params, ok & valid
+
+
+def direct_conics(s1: np.ndarray, s2: np.ndarray, s3: np.ndarray, ok: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Halir-Flusser direct ellipse fit (1998) from its scatter blocks: a1 (K, 3), t (K, 3, 3), ok (K,).
+
+    With the design rows (x^2, xy, y^2 | x, y, 1) of K point sets, s1 (K, 3, 3) is the quadratic
+    block, s2 (K, 3, 3) the quadratic-by-linear block and s3 (K, 3, 3) the linear block of the
+    scatter matrix.  ``ok`` (K,): sets to solve (the others get an identity s3 and come back not
+    ok).  The conic [A, B, C, D, E, F] (see :func:`conic_to_params`) is ``a1`` = [A, B, C] with
+    [D, E, F] = t a1; the callers form that product themselves (a batched einsum here, one
+    matrix-vector product in reconstruction.landmarks: the two round differently in the last bit).
+    ok where a real eigenvector with 4AC - B^2 > 0 exists.  Raises numpy.linalg.LinAlgError
+    where an ok s3 is singular.
+    """
     s3 = np.where(ok[:, None, None], s3, np.eye(3))
     t = -np.linalg.solve(s3, np.swapaxes(s2, 1, 2))            # (K, 3, 3)
     mm = s1 + s2 @ t
     mm = np.stack((mm[:, 2] / 2.0, -mm[:, 1], mm[:, 0] / 2.0), axis=1)   # C1^-1 M
-    ok &= np.all(np.isfinite(mm), axis=(1, 2))
+    ok = ok & np.all(np.isfinite(mm), axis=(1, 2))
     mm = np.where(ok[:, None, None], mm, np.eye(3))
     w, v = np.linalg.eig(mm)
     v_re = np.real(v)
@@ -262,11 +283,7 @@ def _direct_starts(mean, scale, m) -> tuple[np.ndarray, np.ndarray]:
     good = (cond > 0.0) & (np.abs(np.imag(w)) <= 1e-9 * (1.0 + np.abs(np.real(w))))
     ok &= good.any(axis=1)
     a1 = np.take_along_axis(v_re, np.argmax(good, axis=1)[:, None, None], axis=2)[:, :, 0]   # (K, 3)
-    conic = np.concatenate((a1, np.einsum("kij,kj->ki", t, a1)), axis=1)
-    params, valid = conic_to_params(conic)
-    params[:, :2] = params[:, :2] * scale[:, None] + mean.T
-    params[:, 3:] *= scale[:, None]
-    return params, ok & valid
+    return a1, t, ok
 
 
 def conic_to_params(conic: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

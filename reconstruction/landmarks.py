@@ -65,6 +65,7 @@ import numpy as np
 
 from pipeline.errors import InputError
 from pipeline.log import get_logger
+from reconstruction.ellipse_fit import direct_conics
 
 log = get_logger("reconstruction.landmarks")
 
@@ -214,25 +215,14 @@ def fit_direct(xy: np.ndarray) -> np.ndarray | None:
     np.multiply(x, y, out=design[:, 1])
     np.multiply(y, y, out=design[:, 2])
     design[:, 3], design[:, 4], design[:, 5] = x, y, 1.0
-    scatter = design.T @ design
+    scatter = (design.T @ design)[None]
     try:
-        t = -np.linalg.solve(scatter[3:, 3:], scatter[3:, :3])
+        a1, t, ok = direct_conics(scatter[:, :3, :3], scatter[:, :3, 3:], scatter[:, 3:, 3:], np.ones(1, dtype=bool))
     except np.linalg.LinAlgError:
         return None
-    m = scatter[:3, :3] + scatter[:3, 3:] @ t
-    m = np.array([m[2] / 2.0, -m[1], m[0] / 2.0])
-    w, v = np.linalg.eig(m)
-    if np.iscomplexobj(w):
-        real = np.abs(w.imag) <= 1e-9 * (1.0 + np.abs(w.real))
-        v = v.real
-    else:
-        real = np.ones(3, dtype=bool)
-    cond = 4.0 * v[0] * v[2] - v[1] ** 2
-    good = np.flatnonzero((cond > 0) & real)
-    if not len(good):
+    if not ok[0]:
         return None
-    a1 = v[:, good[0]]
-    conic = (*a1, *(t @ a1))
+    conic = (*a1[0], *(t[0] @ a1[0]))
     p = _conic_params(*conic)
     if p is None:
         return None
