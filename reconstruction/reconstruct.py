@@ -31,6 +31,7 @@ from pipeline.io import write_json, write_points_ply
 from pipeline.outdirs import remove_dir, staged_dir
 from pipeline.log import get_logger
 from reconstruction.board import BoardSpec
+from reconstruction.inputs import source_kind
 from reconstruction.options import InputOptions, ReconstructionOptions
 
 log = get_logger("reconstruction.reconstruct")
@@ -71,7 +72,7 @@ def _versions() -> dict:
     return {"pycolmap": pycolmap.__version__, "opencv": cv2.__version__, "pycolmap_has_cuda": bool(pycolmap.has_cuda)}
 
 
-def _reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, board: BoardSpec,
+def reconstruct_photos(photos_dir: Path, stage: Path, inputs: InputOptions, board: BoardSpec,
                         options: ReconstructionOptions) -> dict:
     import pycolmap
 
@@ -185,7 +186,7 @@ def run_reconstruction(source: str | Path, out_dir: str | Path, inputs: InputOpt
         else:
             if board is None:
                 raise InputError("board: missing; photos need the ChArUco board's dictionary and size")
-            report = _reconstruct_photos(source, stage, inputs, board, options)
+            report = source_kind("photos").reconstruct(source, stage, inputs, board, options)
         remove_dir(stage / "work", roots=[stage])
         report["timings_s"]["total_s"] = time.perf_counter() - t_start
         report["versions"] = _versions()

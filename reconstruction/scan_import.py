@@ -1,7 +1,7 @@
 """Scan import: a PLY/OBJ/STL point cloud or mesh from a phone scanner app -> points in world mm.
 
-Meshes are sampled uniformly by area (density ``SCAN_SAMPLES_PER_MM2``), point
-clouds are taken as they are.  ``units`` scales the file to millimetres;
+What the file holds picks its input kind (reconstruction/inputs/): meshes are sampled uniformly
+by area (density ``SCAN_SAMPLES_PER_MM2``), point clouds are taken as they are.  ``units`` scales the file to millimetres;
 ``align`` either keeps the file's frame as the world frame or puts the long
 axis (PCA) on +z, the hand up (found from the thumb and fingers, see
 :func:`_auto_align`) and the elbow end at z = 0.
@@ -17,6 +17,7 @@ import numpy as np
 from pipeline.errors import InputError
 from pipeline.log import get_logger
 from reconstruction import tolerances as tol
+from reconstruction.inputs import input_kinds, scan_kind
 
 log = get_logger("reconstruction.scan")
 
@@ -81,23 +82,6 @@ def _drop_nonfinite_faces(mesh, path: Path):
     mesh.update_faces(~bad_face)
     mesh.remove_unreferenced_vertices()
     return mesh, {"nonfinite_vertices": n_bad, "faces_dropped": n_drop}
-
-
-def _sample_mesh(mesh, scale_to_mm: float, seed: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    """Area-uniform samples of a mesh -> points (N,3) file units, colors (N,3) uint8|None, normals (N,3)."""
-    import trimesh
-
-    area_mm2 = float(mesh.area) * scale_to_mm ** 2
-    count = int(np.clip(area_mm2 * tol.SCAN_SAMPLES_PER_MM2, tol.SCAN_MIN_POINTS, tol.SCAN_MAX_SAMPLES))
-    has_color = getattr(mesh.visual, "kind", None) in ("vertex", "face")
-    if has_color:
-        points, face_index, colors = trimesh.sample.sample_surface(mesh, count, sample_color=True, seed=seed)
-        colors = np.asarray(colors)[:, :3].astype(np.uint8)
-    else:
-        points, face_index = trimesh.sample.sample_surface(mesh, count, seed=seed)
-        colors = None
-    normals = np.asarray(mesh.face_normals)[face_index]
-    return np.asarray(points, float), colors, normals
 
 
 def _auto_align(points_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
@@ -172,18 +156,13 @@ def import_scan(path: str | Path, units: str = "mm", align: str = "keep", seed: 
         raise InputError(f"input.scan_units: {path}: the scan is {extent_mm:.4g} mm across in unit {units!r}; "
                          f"expected {tol.SCAN_MIN_EXTENT_MM:g} to {tol.SCAN_MAX_EXTENT_MM:g} mm for a forearm "
                          "(check input.scan_units: mm or m)")
-    colors = normals = None
-    is_mesh = isinstance(geom, trimesh.Trimesh) and len(geom.faces) > 0 and float(geom.area) > 0
-    if is_mesh:
-        points, colors, normals = _sample_mesh(geom, scale, seed)
-        kind = "mesh"
-    else:
-        points = vertices
-        raw_colors = getattr(geom, "colors", None)
-        if raw_colors is not None and len(raw_colors) == len(geom.vertices) and len(raw_colors):
-            colors = np.asarray(raw_colors)[:, :3].astype(np.uint8)
-            colors = colors[np.isfinite(np.asarray(geom.vertices, float)).all(1)]
-        kind = "point cloud"
+    # what the file holds decides how it becomes points: the input kinds (reconstruction/inputs/)
+    scan = scan_kind(geom)
+    if scan is None:
+        raise InputError(f"input.scan: {path}: no input kind reads what it holds; expected one of "
+                         f"{', '.join(input_kinds())}")
+    points, colors, normals = scan.points(geom, scale, seed)
+    kind = scan.label
     if len(points) < tol.SCAN_MIN_POINTS:
         raise InputError(f"input.scan: {path}: only {len(points)} points; expected at least {tol.SCAN_MIN_POINTS}")
     points_mm = points * scale
