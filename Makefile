@@ -45,12 +45,14 @@ lint: setup
 dag: setup
 	$(SNAKEMAKE) -n --configfile $(CONFIG)
 
-# The HTML report of a case (self-contained): runs what is missing, then writes results/{case}/report.html.
+# The HTML report of each case (self-contained): runs what is missing, then writes results/{case}/report.html
+# (one per case of a case sheet, each with that case's files only).
 report: setup
 	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG)
-	@case=$$($(VENV)/bin/python -c 'import sys, yaml; print(yaml.safe_load(open(sys.argv[1]))["case"])' $(CONFIG)) && \
-	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG) --report results/$$case/report.html && \
-	echo "report: results/$$case/report.html"
+	@for case in $$($(VENV)/bin/python -c 'import sys, yaml; from pipeline.cases import workflow_cases; print(" ".join(workflow_cases(yaml.safe_load(open(sys.argv[1])), sys.argv[1])))' $(CONFIG)); do \
+	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG) --report results/$$case/report.html \
+	  $$($(VENV)/bin/python -c 'import sys, yaml, stagegraph; from pipeline.cases import workflow_cases; c = workflow_cases(yaml.safe_load(open(sys.argv[1])), sys.argv[1])[sys.argv[2]]; print(" ".join(stagegraph.targets(c, sys.argv[2])))' $(CONFIG) $$case) \
+	  && echo "report: results/$$case/report.html" || exit 1; done
 
 # The config's ChArUco board as a 1:1 SVG to print (check the 100 mm bar).
 board: setup
