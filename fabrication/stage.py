@@ -1,4 +1,4 @@
-"""The fabrication stage: crease pattern (FOLD) -> strained-joint bodies -> 3MF, STLs, ticket, render.
+"""The fabrication stage: crease pattern (FOLD) -> strained-joint bodies -> 3MF, STLs (fabrication/writers), ticket, render.
 
 :func:`run_fabrication` is what ``orthosis fabricate`` and the Snakemake rule run.
 Options come from the config section ``fabrication`` (:class:`FabricationOptions`).
@@ -22,13 +22,15 @@ from fabrication.folded_solid import folded_solid_check
 from mechanics.hinge import HingeSpec
 from design.fold_file import read_fold
 from fabrication.thumb_hole import ThumbHoleOptions, thumb_hole
-from fabrication.threemf import PrintBody, check_3mf, place_on_tray, write_3mf
+from fabrication.threemf import PrintBody, place_on_tray
 from fabrication.ticket import build_ticket, write_ticket
+from fabrication.writers import PrintJob, writer, writers
+from fabrication.writers.stl import names as stl_names
 from pipeline import __version__
 from pipeline.config import section_defaults, validate_section
 from pipeline.errors import InputError
 from pipeline.options import typed
-from pipeline.io import atomic_path, read_json, without_run_facts
+from pipeline.io import read_json, without_run_facts
 from pipeline.log import get_logger
 
 log = get_logger("fabrication")
@@ -133,10 +135,10 @@ class FabricationOptions:
 
 
 def output_names(options: FabricationOptions) -> dict[str, str]:
-    """File names written into the output folder."""
-    return {"3mf": "orthosis.3mf", "ticket_json": "ticket.json", "ticket_md": "ticket.md",
-            "stl_rigid": f"panels_{options.materials['rigid'].name}.stl",
-            "stl_compliant": f"creases_{options.materials['compliant'].name}.stl", "render": "render.png",
+    """File names written into the output folder (the 3MF's and the STLs' are their writers', fabrication/writers)."""
+    stl_rigid, stl_compliant = stl_names(options)
+    return {"3mf": writer("3mf").files(options)[0], "ticket_json": "ticket.json", "ticket_md": "ticket.md",
+            "stl_rigid": stl_rigid, "stl_compliant": stl_compliant, "render": "render.png",
             "folded_render": "folded_on_arm.png"}
 
 
@@ -189,19 +191,6 @@ def read_points(path: str | Path, allow_empty: bool = False) -> np.ndarray:
     return read_points_ply(path, allow_empty=allow_empty)["points"]
 
 
-def _write_stl(path: Path, vertices_mm: np.ndarray, triangles: np.ndarray) -> None:
-    import trimesh
-
-    mesh = trimesh.Trimesh(vertices=vertices_mm, faces=triangles, process=False)
-    data = mesh.export(file_type="stl")
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: str | Path | np.ndarray | None,
                     out_dir: str | Path, options: FabricationOptions | dict | None = None,
                     crop: dict | None = None, ellipses_json: str | Path | None = None) -> dict:
@@ -215,10 +204,11 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
     stage's crop.json or the config's resolved crop section);
     ellipses_json: ellipses.json, whose ``size_check`` (the scale the cloud rests on and the
     arm's circumferences) opens the ticket, or None.
-    Writes orthosis.3mf, panels_<rigid>.stl, creases_<compliant>.stl, ticket.json, ticket.md and
-    (when options.render) render.png.  Returns the ticket dict plus ``timings_s`` ({"to_3mf_s",
-    "total_s"}, wall clock), which is logged but kept out of the written files.  Bad input raises InputError;
-    a 3MF failing its strict read-back raises ThreeMFError.
+    Writes what every print-format writer of fabrication/writers writes (orthosis.3mf first,
+    then panels_<rigid>.stl, creases_<compliant>.stl), ticket.json, ticket.md and (when
+    options.render) render.png and folded_on_arm.png.  Returns the ticket dict plus ``timings_s``
+    ({"to_3mf_s", "folded_solid_s", "total_s"}, wall clock), which is logged but kept out of the
+    written files.  Bad input raises InputError; a 3MF failing its strict read-back raises ThreeMFError.
     """
     t0 = time.perf_counter()
     opts = options if isinstance(options, FabricationOptions) else FabricationOptions.from_dict(options)
@@ -270,19 +260,40 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
             raise InputError(msg)
         log.warning("%s", msg)
 
-    xy = np.concatenate([emb.panels.vertices_mm[:, :2], emb.creases.vertices_mm[:, :2]])
-    placement, place_info = place_on_tray(xy, (0.0, t), opts.printer.tray_mm, opts.printer.margin_mm, opts.printer.name)
-    bodies = [PrintBody(f"panels ({rigid.name})", rigid.name, (*rigid.display_color, 255),
-                        emb.panels.vertices_mm, emb.panels.triangles),
-              PrintBody(f"creases ({compliant.name})", compliant.name, (*compliant.display_color, 255),
-                        emb.creases.vertices_mm, emb.creases.triangles)]
-    software = f"orthosis {__version__}"
     fab_params = {"crease_width_mm": w, "thickness_mm": t, "thickened_towards": "outer side (+z, top on the tray)",
                   "hinge": spec.kind, "hinge_thickness_mm": spec.hinge_thickness_mm,
                   "crease_width_max_mm": round(float(widths[pattern.assignment != "B"].max(initial=w)), 4),
                   "rigid_material": rigid.name, "compliant_material": compliant.name, "printer": opts.printer.name,
                   "closure": closure_info["kind"], "thumb_hole": bool(thumb_info.get("cut"))}
-    fold_bytes = Path(fold_path).read_bytes()
+    job, place_info = print_job(emb, opts, _metadata(opts, design_out, fab_params, fold_path))
+    files, t_3mf = write_print_files(job, out_dir, t0)
+    if opts.render:
+        files["render"] = names["render"]
+        files["folded_render"] = names["folded_render"]
+    materials = _materials(emb, job, names)
+    embodiment = {k: (round(v, 4) if isinstance(v, float) else v) for k, v in emb.checks.items()}
+    ticket = build_ticket(
+        software=f"orthosis {__version__}",
+        printer=asdict(opts.printer) | {"tray_mm": list(opts.printer.tray_mm)},
+        materials=materials, placement=place_info, embodiment=embodiment, fold_check=folds,
+        thumb_hole=thumb_info, closure=closure_info, design=design_out, readback=job.facts["3mf"]["readback"],
+        files=files, fabrication_options=opts.as_dict(), patient_label=opts.patient_label, size_check=size_check,
+        fit=fit)
+    write_ticket(out_dir, ticket)
+    if opts.render:   # last: the print handoff above is complete even if rendering fails
+        _render(out_dir, names, job, opts, place_info, folded, solid, points, tol)
+    log.info("fabrication: %.1f cm^3 %s + %.1f cm^3 %s, about %.0f g (estimate); %s in %.2f s",
+             materials[0]["volume_mm3"] / 1e3, rigid.name, materials[1]["volume_mm3"] / 1e3, compliant.name,
+             ticket["total_mass_g_estimate"], out_dir, time.perf_counter() - t0)
+    # timings for callers (bench, log), never written into the ticket or the 3MF
+    return {**ticket, "timings_s": {"to_3mf_s": t_3mf, "folded_solid_s": t_fs, "total_s": time.perf_counter() - t0}}
+
+
+def _metadata(opts: FabricationOptions, design_out: dict, fab_params: dict, fold_path: str | Path) -> dict[str, str]:
+    """The 3MF's metadata strings: software, what it is, the design and fabrication parameters,
+    the crease pattern's SHA-256 and (when set) the patient label."""
+    rigid, compliant = opts.materials["rigid"], opts.materials["compliant"]
+    software = f"orthosis {__version__}"
     metadata = {
         "Application": software,
         "Description": (f"Origami (Yoshimura) hand orthosis, strained-joint embodiment: rigid panels {rigid.name}, "
@@ -291,67 +302,81 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
         "design_parameters": json.dumps(design_out["parameters"], sort_keys=True),
         "design_metrics": json.dumps(design_out["metrics"], sort_keys=True),
         "fabrication_parameters": json.dumps(fab_params, sort_keys=True),
-        "crease_pattern_sha256": hashlib.sha256(fold_bytes).hexdigest(),
+        "crease_pattern_sha256": hashlib.sha256(Path(fold_path).read_bytes()).hexdigest(),
     }
     if opts.patient_label:
         metadata["patient_label"] = opts.patient_label
+    return metadata
+
+
+def print_job(emb, opts: FabricationOptions, metadata: dict[str, str]) -> tuple[PrintJob, dict]:
+    """The embodiment placed on the printer's tray, as the writers take it, and the placement's
+    record.  RuntimeError if a placed body is not manifold once rounded to float32."""
+    rigid, compliant = opts.materials["rigid"], opts.materials["compliant"]
+    xy = np.concatenate([emb.panels.vertices_mm[:, :2], emb.creases.vertices_mm[:, :2]])
+    placement, place_info = place_on_tray(xy, (0.0, opts.thickness_mm), opts.printer.tray_mm, opts.printer.margin_mm,
+                                          opts.printer.name)
+    bodies = [PrintBody(f"panels ({rigid.name})", rigid.name, (*rigid.display_color, 255),
+                        emb.panels.vertices_mm, emb.panels.triangles),
+              PrintBody(f"creases ({compliant.name})", compliant.name, (*compliant.display_color, 255),
+                        emb.creases.vertices_mm, emb.creases.triangles)]
     placed = [(b.vertices_mm @ placement[:, :3].T + placement[:, 3], b.triangles) for b in (emb.panels, emb.creases)]
     for (v, tri), b in zip(placed, bodies):
         defects = mesh_defects(v, tri)
         if defects["nonmanifold_edges"] or defects["degenerate_triangles"]:
             raise RuntimeError(f"fabrication: {b.name} is not manifold once placed on the tray and rounded to "
                                f"float32 ({defects})")
-    path_3mf = out_dir / names["3mf"]
-    with atomic_path(path_3mf) as tmp:       # a 3MF failing its read-back never reaches path_3mf
-        written = write_3mf(tmp, bodies, placement, metadata)
-        readback = check_3mf(tmp, bodies, placement, opts.printer.tray_mm)
-    t_3mf = time.perf_counter() - t0
-    log.info("3MF %s written and read back (strict, %d warnings) in %.2f s", path_3mf, readback["warnings"], t_3mf)
-    _write_stl(out_dir / names["stl_rigid"], *placed[0])
-    _write_stl(out_dir / names["stl_compliant"], *placed[1])
-    files = {"3mf": {"name": names["3mf"], "sha256": _sha256(path_3mf), **written},
-             "stl": {names["stl_rigid"]: _sha256(out_dir / names["stl_rigid"]),
-                     names["stl_compliant"]: _sha256(out_dir / names["stl_compliant"])}}
-    if opts.render:
-        files["render"] = names["render"]
-        files["folded_render"] = names["folded_render"]
-    materials = [
-        {"role": "rigid panels", "name": bodies[0].name, "material": rigid.name, "volume_mm3": emb.panels.volume_mm3,
+    return PrintJob(bodies, placement, placed, metadata, opts), place_info
+
+
+def write_print_files(job: PrintJob, out_dir: Path, t0: float) -> tuple[dict, float]:
+    """Run every registered writer (fabrication/writers, the 3MF first) into ``out_dir``.
+    Returns (ticket.json's "files" entries by writer name, seconds from ``t0`` to the 3MF written)."""
+    files, t_3mf = {}, None
+    for w in writers():
+        paths = w.write(job, out_dir)
+        elapsed = time.perf_counter() - t0
+        if w.name == "3mf":
+            t_3mf = elapsed
+        line = w.summary(job, paths)
+        if line:
+            log.info("%s in %.2f s", line, elapsed)
+        files[w.name] = w.ticket_entry(job, paths)
+    return files, t_3mf
+
+
+def _materials(emb, job: PrintJob, names: dict[str, str]) -> list[dict]:
+    """The ticket's rows of the two bodies: role, material, volume, density, triangles, pieces, STL."""
+    rigid, compliant = job.options.materials["rigid"], job.options.materials["compliant"]
+    return [
+        {"role": "rigid panels", "name": job.bodies[0].name, "material": rigid.name, "volume_mm3": emb.panels.volume_mm3,
          "density_g_cm3": rigid.density_g_cm3, "triangles": int(len(emb.panels.triangles)),
          "pieces": emb.panels.components, "genus": emb.panels.genus, "stl": names["stl_rigid"]},
-        {"role": "crease network", "name": bodies[1].name, "material": compliant.name,
+        {"role": "crease network", "name": job.bodies[1].name, "material": compliant.name,
          "volume_mm3": emb.creases.volume_mm3, "density_g_cm3": compliant.density_g_cm3,
          "triangles": int(len(emb.creases.triangles)), "pieces": emb.creases.components,
          "genus": emb.creases.genus, "stl": names["stl_compliant"],
          "elongation_at_break_pct_estimate": compliant.elongation_at_break_pct},
     ]
-    embodiment = {k: (round(v, 4) if isinstance(v, float) else v) for k, v in emb.checks.items()}
-    ticket = build_ticket(
-        software=software, printer=asdict(opts.printer) | {"tray_mm": list(opts.printer.tray_mm)},
-        materials=materials, placement=place_info, embodiment=embodiment, fold_check=folds,
-        thumb_hole=thumb_info, closure=closure_info, design=design_out, readback=readback, files=files,
-        fabrication_options=opts.as_dict(), patient_label=opts.patient_label, size_check=size_check, fit=fit)
-    write_ticket(out_dir, ticket)
-    if opts.render:   # last: the print handoff above is complete even if rendering fails
-        from fabrication.render import render_tray
 
-        render_tray(out_dir / names["render"],
-                    [(placed[0][0], placed[0][1], (*rigid.display_color, 255), f"light: panels ({rigid.name})"),
-                     (placed[1][0], placed[1][1], (*compliant.display_color, 255), f"dark: creases ({compliant.name})")],
-                    opts.printer.tray_mm, title=f"{opts.printer.name} tray, {place_info['extent_mm'][0]:.0f} x "
-                                                f"{place_info['extent_mm'][1]:.0f} x {t:g} mm")
-        from fabrication.render import render_folded
 
-        render_folded(out_dir / names["folded_render"], folded, solid, points, (*rigid.display_color, 255),
-                      title=f"folded solid on the arm: {solid['panel_collisions']} panel collision(s), inner face "
-                            + (f"{solid['max_arm_intrusion_mm']:.2f} mm" if solid["max_arm_intrusion_mm"] is not None
-                               else "(no cloud)")
-                            + f" into the arm (tolerance {tol:g} mm)")
-    log.info("fabrication: %.1f cm^3 %s + %.1f cm^3 %s, about %.0f g (estimate); %s in %.2f s",
-             materials[0]["volume_mm3"] / 1e3, rigid.name, materials[1]["volume_mm3"] / 1e3, compliant.name,
-             ticket["total_mass_g_estimate"], out_dir, time.perf_counter() - t0)
-    # timings for callers (bench, log), never written into the ticket or the 3MF
-    return {**ticket, "timings_s": {"to_3mf_s": t_3mf, "folded_solid_s": t_fs, "total_s": time.perf_counter() - t0}}
+def _render(out_dir: Path, names: dict[str, str], job: PrintJob, opts: FabricationOptions, place_info: dict,
+            folded, solid: dict, points, tol: float) -> None:
+    """render.png (the tray) and folded_on_arm.png (the folded solid on the arm's cloud)."""
+    from fabrication.render import render_folded, render_tray
+
+    rigid, compliant = opts.materials["rigid"], opts.materials["compliant"]
+    placed = job.placed
+    render_tray(out_dir / names["render"],
+                [(placed[0][0], placed[0][1], (*rigid.display_color, 255), f"light: panels ({rigid.name})"),
+                 (placed[1][0], placed[1][1], (*compliant.display_color, 255), f"dark: creases ({compliant.name})")],
+                opts.printer.tray_mm, title=f"{opts.printer.name} tray, {place_info['extent_mm'][0]:.0f} x "
+                                            f"{place_info['extent_mm'][1]:.0f} x {opts.thickness_mm:g} mm")
+    render_folded(out_dir / names["folded_render"], folded, solid, points, (*rigid.display_color, 255),
+                  title=f"folded solid on the arm: {solid['panel_collisions']} panel collision(s), inner face "
+                        + (f"{solid['max_arm_intrusion_mm']:.2f} mm" if solid["max_arm_intrusion_mm"] is not None
+                           else "(no cloud)")
+                        + f" into the arm (tolerance {tol:g} mm)")
 
 
 def intrusion_tolerance(opts: FabricationOptions, design: dict) -> tuple[float, str]:

@@ -84,3 +84,19 @@ def test_each_kind_agrees_with_the_hinge_model(name):
     else:                      # the top corners meet at the design angle
         np.testing.assert_allclose(top[3], max(4.0, 2 * t * np.tan(np.radians(45.0)) + CONTACT_CLEARANCE_MM))
     assert kind.ticket_sentence({"hinge": name, "hinge_thickness_mm": H})
+
+
+def test_the_output_writers_registry_runs_the_3mf_first():
+    """The same pkgutil registry for the print formats (fabrication/writers): the 3MF first, then
+    the STLs, under the file names fabrication.stage.output_names gives."""
+    from fabrication.stage import FabricationOptions, output_names
+    from fabrication.writers import Writer, writer, writers
+
+    assert [w.name for w in writers()] == ["3mf", "stl"]
+    assert all(isinstance(w, Writer) for w in writers())
+    opts = FabricationOptions()
+    names = output_names(opts)
+    assert writer("3mf").files(opts) == [names["3mf"]] == ["orthosis.3mf"]
+    assert writer("stl").files(opts) == [names["stl_rigid"], names["stl_compliant"]]
+    with pytest.raises(KeyError, match="no output writer 'obj'"):
+        writer("obj")
