@@ -373,7 +373,7 @@ def refine_to_arm(designed_mm: np.ndarray, folded_mm: np.ndarray, flat_mm: np.nd
     from scipy.optimize import least_squares
     from scipy.sparse import csr_matrix
 
-    from design.realise import _strains
+    from design.realise import edge_strains
     from design.tolerances import (FIT_BAND_MM, FIT_BUDGET_MARGIN, FIT_FLOOR_MM, FIT_FLOOR_TOL_MM, FIT_MAX_NFEV,
                                    FIT_OUTER_STEPS, FIT_REACH_MM, FIT_ROWS_PER_FACE, FIT_STRAIN_WEIGHT,
                                    FIT_WEIGHT, REALISE_GAUGE_WEIGHT)
@@ -427,7 +427,7 @@ def refine_to_arm(designed_mm: np.ndarray, folded_mm: np.ndarray, flat_mm: np.nd
 
         def fun(z, q=q, fv=fv):                  # this round's contact set, bound here
             Xz, Fz = split(z)
-            r = _strains(Xz, Fz, flat_edges, folded_edges)[0]
+            r = edge_strains(Xz, Fz, flat_edges, folded_edges)[0]
             g = _plane_gap(Xz, q, fv)[0]
             L = np.linalg.norm(Xz[ring[:, 0]] - Xz[ring[:, 1]], axis=1)
             return np.concatenate([ws * np.maximum(0.0, np.abs(r) - bound), (Xz - P).ravel(),
@@ -436,7 +436,7 @@ def refine_to_arm(designed_mm: np.ndarray, folded_mm: np.ndarray, flat_mm: np.nd
 
         def jac(z, q=q, fv=fv, k=k, cols_fit=cols_fit):
             Xz, Fz = split(z)
-            r, dF, dX, lf, lx = _strains(Xz, Fz, flat_edges, folded_edges)
+            r, dF, dX, lf, lx = edge_strains(Xz, Fz, flat_edges, folded_edges)
             kk = ws * np.sign(r) * (np.abs(r) > bound)
             gF = (kk / (lf * lx))[:, None] * dF
             gX = (-kk * lf / lx ** 3)[:, None] * dX
@@ -459,7 +459,7 @@ def refine_to_arm(designed_mm: np.ndarray, folded_mm: np.ndarray, flat_mm: np.nd
         X, F = split(z)
         info["steps"] = step + 1
         info["fitted_points"] = max(info["fitted_points"], int(k))
-    strain = float(np.abs(_strains(X, F, flat_edges, folded_edges)[0]).max())
+    strain = float(np.abs(edge_strains(X, F, flat_edges, folded_edges)[0]).max())
     if strain > budget:
         # the penalties left the strain beyond the budget (the side-length rows pulling against it):
         # the nearest form within it (design.realise keeps the budget exactly), a small move

@@ -36,7 +36,7 @@ class Realisation:
     max_deviation_mm: float
 
 
-def _strains(X: np.ndarray, F: np.ndarray, flat_edges: np.ndarray, folded_edges: np.ndarray):
+def edge_strains(X: np.ndarray, F: np.ndarray, flat_edges: np.ndarray, folded_edges: np.ndarray):
     dF = F[flat_edges[:, 0]] - F[flat_edges[:, 1]]
     dX = X[folded_edges[:, 0]] - X[folded_edges[:, 1]]
     lf, lx = np.linalg.norm(dF, axis=1), np.linalg.norm(dX, axis=1)
@@ -58,7 +58,7 @@ def realise(designed_mm: np.ndarray, flat0_mm: np.ndarray, flat_edges: np.ndarra
     P = np.asarray(designed_mm, dtype=np.float64)
     F0 = np.asarray(flat0_mm, dtype=np.float64)
     folded_edges = vertex_folded[flat_edges]
-    r0 = _strains(P, F0, flat_edges, folded_edges)[0]
+    r0 = edge_strains(P, F0, flat_edges, folded_edges)[0]
     if np.abs(r0).max() <= budget:
         return Realisation(P.copy(), F0.copy(), float(np.abs(r0).max()), 0.0)
     nX, nF, m = P.size, F0.size, len(flat_edges)
@@ -80,13 +80,13 @@ def realise(designed_mm: np.ndarray, flat0_mm: np.ndarray, flat_edges: np.ndarra
 
     def fun(z, w):
         X, F = split(z)
-        r = _strains(X, F, flat_edges, folded_edges)[0]
+        r = edge_strains(X, F, flat_edges, folded_edges)[0]
         hinge = np.maximum(0.0, np.abs(r) - bound)
         return np.concatenate([w * hinge, (X - P).ravel(), REALISE_GAUGE_WEIGHT * (F - F0).ravel()])
 
     def jac(z, w):
         X, F = split(z)
-        r, dF, dX, lf, lx = _strains(X, F, flat_edges, folded_edges)
+        r, dF, dX, lf, lx = edge_strains(X, F, flat_edges, folded_edges)
         k = w * np.sign(r) * (np.abs(r) > bound)
         gF = (k / (lf * lx))[:, None] * dF                 # d r / d F_i = dF / (lf lx)
         gX = (-k * lf / lx ** 3)[:, None] * dX             # d r / d X_a = -lf dX / lx^3
@@ -98,5 +98,5 @@ def realise(designed_mm: np.ndarray, flat0_mm: np.ndarray, flat_edges: np.ndarra
         z = least_squares(fun, z, jac=jac, args=(w,), method="trf", tr_solver="lsmr",
                           xtol=1e-12, ftol=1e-12, gtol=1e-10, max_nfev=REALISE_MAX_NFEV).x
     X, F = split(z)
-    r = _strains(X, F, flat_edges, folded_edges)[0]
+    r = edge_strains(X, F, flat_edges, folded_edges)[0]
     return Realisation(X, F, float(np.abs(r).max()), float(np.linalg.norm(X - P, axis=1).max()))

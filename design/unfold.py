@@ -75,7 +75,7 @@ def _place_third(p: np.ndarray, q: np.ndarray, d_p: float, d_q: float) -> np.nda
     return p + x * e + h * np.array([-e[1], e[0]])
 
 
-def _bfs_layout(faces: np.ndarray, lengths: dict, n_vertices: int) -> np.ndarray:
+def bfs_layout(faces: np.ndarray, lengths: dict, n_vertices: int) -> np.ndarray:
     """Triangle-by-triangle unfolding (faces in strip order), each face CCW."""
     pos = np.full((n_vertices, 2), np.nan)
     a, b = faces[0][0], faces[0][1]
@@ -163,7 +163,7 @@ def _refine(pos0: np.ndarray, edges: np.ndarray, target: np.ndarray) -> np.ndarr
     return p
 
 
-def _orient(flat: np.ndarray, topo: FlatTopology) -> np.ndarray:
+def orient_flat(flat: np.ndarray, topo: FlatTopology) -> np.ndarray:
     """Rigid motion to the contract's frame: x along the columns, ring 0 at the bottom, min at 0."""
     left = flat[topo.vertex_column == 0].mean(axis=0)
     right = flat[topo.vertex_column == topo.n].mean(axis=0)
@@ -242,7 +242,7 @@ def develop(vertices_mm: np.ndarray, strain_budget: float | None = FLAT_STRAIN_B
     from design.optimize import single_blas_thread
 
     with single_blas_thread():   # small matrices: threads only wait for each other
-        flat = _refine(_bfs_layout(topo.faces, lengths, len(folded)), topo.edges, target)
+        flat = _refine(bfs_layout(topo.faces, lengths, len(folded)), topo.edges, target)
         designed_strain = float(np.abs(np.linalg.norm(flat[ei] - flat[ej], axis=1) / target - 1.0).max())
         deviation = 0.0
         if strain_budget is not None and designed_strain > strain_budget:
@@ -257,7 +257,7 @@ def develop(vertices_mm: np.ndarray, strain_budget: float | None = FLAT_STRAIN_B
             folded = X[topo.vertex_folded]
             deviation = float(np.linalg.norm(X - P.reshape(-1, 3), axis=1).max())
             target = np.linalg.norm(folded[ei] - folded[ej], axis=1)
-    flat = _orient(flat, topo)
+    flat = orient_flat(flat, topo)
     l_flat = np.linalg.norm(flat[ei] - flat[ej], axis=1)
     strain = np.abs(l_flat - target) / target
     tri = flat[topo.faces]

@@ -55,7 +55,7 @@ class BoardSpec:
         if self.dictionary not in dictionary_names():
             raise InputError(f"board.dictionary: {self.dictionary!r} is unknown; expected an OpenCV predefined "
                              f"dictionary such as DICT_5X5_100, DICT_6X6_250 or DICT_APRILTAG_36h11")
-        available = len(_dictionary(self.dictionary).bytesList)
+        available = len(aruco_dictionary(self.dictionary).bytesList)
         if self.n_markers > available:
             raise InputError(f"board: {self.squares_x}x{self.squares_y} squares need {self.n_markers} markers but "
                              f"{self.dictionary} has {available}; expected a larger dictionary or fewer squares")
@@ -90,14 +90,14 @@ class BoardSpec:
         return (self.squares_x - 1) * (self.squares_y - 1)
 
 
-def _dictionary(name: str) -> cv2.aruco.Dictionary:
+def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
 
 
 def make_charuco_board(spec: BoardSpec) -> cv2.aruco.CharucoBoard:
     """The OpenCV board of ``spec`` (object points in mm, board_cv frame, non-legacy pattern)."""
     return cv2.aruco.CharucoBoard((spec.squares_x, spec.squares_y), spec.square_mm, spec.marker_mm,
-                                  _dictionary(spec.dictionary))
+                                  aruco_dictionary(spec.dictionary))
 
 
 def world_from_board_cv(spec: BoardSpec) -> np.ndarray:

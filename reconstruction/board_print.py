@@ -20,7 +20,7 @@ from pipeline.config import load_config
 from pipeline.errors import InputError
 from pipeline.io import write_text
 from pipeline.log import get_logger
-from reconstruction.board import BoardSpec, _dictionary, make_charuco_board
+from reconstruction.board import BoardSpec, aruco_dictionary, make_charuco_board
 
 log = get_logger("board")
 
@@ -57,7 +57,7 @@ def black_squares(board: cv2.aruco.CharucoBoard, spec: BoardSpec) -> list[Rect]:
 
 def marker_cells(board: cv2.aruco.CharucoBoard, spec: BoardSpec) -> list[Rect]:
     """Black cells of every marker (border included), in page mm."""
-    dictionary = _dictionary(spec.dictionary)
+    dictionary = aruco_dictionary(spec.dictionary)
     cells_per_side = dictionary.markerSize + 2
     cell_mm = spec.marker_mm / cells_per_side
     rects = []

@@ -55,7 +55,7 @@ def plane_side(points_mm: np.ndarray, plane: CropPlane) -> np.ndarray:
     return (np.asarray(points_mm, float) - np.asarray(plane.point_mm)) @ np.asarray(plane.normal)
 
 
-def _plane_trace(plane: CropPlane, axes: tuple[int, int], lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+def plane_trace(plane: CropPlane, axes: tuple[int, int], lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
     """Segment where the plane crosses the view plane through its point: (2, 2) in view coords, or None.
 
     The view plane of axes (i, j) is spanned by those world axes through plane.point_mm;
@@ -103,7 +103,7 @@ def save_crop_figure(path: str | Path, points_mm: np.ndarray, keep: np.ndarray, 
         ax.axhline(options.base_mm, color="k", lw=1, ls="--")
         ax.text(lo[i], options.base_mm, f" base z={options.base_mm:g}", va="bottom", fontsize=8)
         for c, plane in zip(colors, options.planes):
-            seg = _plane_trace(plane, axes, lo[[i, j]], hi[[i, j]])
+            seg = plane_trace(plane, axes, lo[[i, j]], hi[[i, j]])
             if seg is not None:
                 ax.plot(seg[:, 0], seg[:, 1], color=c, lw=1.5, label=plane.name)
                 arrow = np.asarray(plane.normal)[[i, j]] * 15.0

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reconstruction.crop import _plane_trace
+from reconstruction.crop import plane_trace
 from reconstruction.options import CropPlane
 
 PLANE_COLOURS = {"fingers": "tab:green", "thumb": "tab:orange"}
@@ -56,7 +56,7 @@ def save_landmarks_figure(path: str | Path, result, doc: dict, title: str = "") 
         for plane in crop["planes"]:
             colour = PLANE_COLOURS.get(plane["name"], "tab:red")
             cp = CropPlane(plane["name"], tuple(plane["point_mm"]), tuple(plane["normal"]))
-            seg = _plane_trace(cp, (i, j), lo[[i, j]], hi[[i, j]])
+            seg = plane_trace(cp, (i, j), lo[[i, j]], hi[[i, j]])
             if seg is not None:
                 ax.plot(seg[:, 0], seg[:, 1], color=colour, lw=1.5, label=f"{plane['name']} plane")
                 q = np.asarray(plane["point_mm"])[[i, j]]

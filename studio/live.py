@@ -185,7 +185,7 @@ def quick_pattern(vertices_mm: np.ndarray) -> SimpleNamespace:
     (faces placed one by one at their folded edge lengths) without its minimax refinement
     (0.4 s; the exact design has it).  flat_mm (V, 2), folded_mm (V, 3), faces, edges,
     assignment, fold_angle_deg as design.unfold.FlatPattern."""
-    from design.unfold import _bfs_layout, _orient, assign_creases
+    from design.unfold import bfs_layout, orient_flat, assign_creases
     from design.fold_file import fold_angles
     from design.yoshimura import flat_topology
 
@@ -194,7 +194,7 @@ def quick_pattern(vertices_mm: np.ndarray) -> SimpleNamespace:
     folded = P.reshape(-1, 3)[topo.vertex_folded]
     target = np.linalg.norm(folded[topo.edges[:, 0]] - folded[topo.edges[:, 1]], axis=1)
     lengths = {(int(a), int(b)): float(t) for (a, b), t in zip(topo.edges, target)}
-    flat = _orient(_bfs_layout(topo.faces, lengths, len(folded)), topo)
+    flat = orient_flat(bfs_layout(topo.faces, lengths, len(folded)), topo)
     assignment, angle = assign_creases(fold_angles(folded, topo.faces, topo.edges, topo.edge_faces),
                                        topo.edge_border)
     return SimpleNamespace(flat_mm=flat, folded_mm=folded, faces=topo.faces, edges=topo.edges,
