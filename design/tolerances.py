@@ -44,7 +44,7 @@ SIN_MIN = 1e-12            # guards 1/sin(alpha) in angle gradients of degenerat
 # in pipeline.config (the config check needs it below design), and imported at the top.
 
 # -- flat development (design.unfold) -----------------------------------------
-FLAT_MAX_STRAIN_TARGET = 0.01   # the target: flat vs folded edge lengths within 1 %
+FLAT_MAX_STRAIN_TARGET = 0.01   # flat vs folded edge lengths of the development agree within 1 %
 FLAT_SLP_ITERATIONS = 20        # minimax polish of the development (sequential LP steps)
 FLAT_SLP_RADIUS_MM = 2.0        # its initial trust region (max vertex move per step)
 

@@ -1,4 +1,4 @@
-"""Printable by construction on arms the pipeline was not built around (issue 14's acceptance).
+"""Printable by construction on arms the pipeline was not built around: two unseen arms end to end.
 
 Two arms of the synthetic generator (reconstruction.synthetic.arm_variants), scanned and run
 through the whole workflow (scan import, landmarks, crop, ellipses, a small design-space sweep,

@@ -1,4 +1,4 @@
-"""The realised folded form (design.realise) and the issue's flat-vs-folded target on the bundled arm.
+"""The realised folded form (design.realise) and its flat-vs-folded edge lengths (within 1 %) on the bundled arm.
 
 Ground truth: the bundled synthetic arm's exact ellipses (data/synthetic_arm/ground_truth.json).
 The FOLD frames are read back with json only and compared edge by edge.
@@ -59,7 +59,7 @@ def _filtered_designs(arm, count: int, seed: int = 5):
 
 
 def test_fold_file_is_a_development_for_filtered_designs_of_the_bundled_arm(arm, tmp_path):
-    """The issue's target: flat vs folded edge lengths in the FOLD file within 1 % for filtered designs."""
+    """Flat vs folded edge lengths in the FOLD file agree within 1 % for filtered designs."""
     needed = 0
     for spec, res in _filtered_designs(arm, 8):
         fp = develop(res.vertices_mm)

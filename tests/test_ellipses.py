@@ -20,7 +20,7 @@ from reconstruction.ellipses import EllipseOptions, Slicer, arc_coverage, fit_el
 
 from conftest import DATA
 
-AXIS_TOL_NOISE_FREE_MM = 0.05   # the target for noise-free points
+AXIS_TOL_NOISE_FREE_MM = 0.05   # semi-axis error allowed on noise-free points
 TRUE = np.array([12.0, -7.0, 0.6, 38.0, 27.0])   # cx, cy, theta, a, b
 
 

@@ -97,7 +97,7 @@ def test_hinge_model_hand_computed():
     np.testing.assert_allclose(margin([-120.0, 60.0, 0.0], 3.0, m),
                                [1 - rad(120) / 3 / 0.55, 1 - rad(60) / 3 / 0.25, 1.0], rtol=1e-12)
     full = HingeSpec("full", 3.0, 3.0, 3.0, 0.55, 0.25)
-    # the paper's w = t = 3 mm joint: the 143.9 deg mountain stretches 251 %
+    # the paper's w = t = 3 mm joint: a 143.9 deg mountain fold stretches it 251 %
     assert crease_strains([-143.9], 3.0, full)[0][0] == pytest.approx(rad(143.9), rel=1e-12)
     assert crease_strains([-143.9], 3.0, full)[0][0] == pytest.approx(2.5115, abs=1e-4)
     np.testing.assert_allclose(crease_width_needed_mm([-120.0, 30.0], full), [3 * rad(120) / 0.55, 3 * rad(30) / 0.25])

@@ -4,7 +4,7 @@ A wrongly sized board (or a scan in the wrong unit) scales the whole cloud and n
 shows it; the ellipse stage compares the arm's circumferences with human ranges instead.
 Ground truth: circles and cones of known circumference fitted by the real stage, and the
 bundled arm's mesh (wrist 158.7 mm, forearm 247.8 mm) as a scan, as it is and scaled by 0.75
-about the board origin (the 30 mm-for-40 mm board of the issue), run through Snakemake.
+about the board origin (as from a board printed with 30 mm squares but configured as 40 mm), run through Snakemake.
 """
 
 from __future__ import annotations
