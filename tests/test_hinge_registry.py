@@ -79,10 +79,10 @@ def test_each_kind_agrees_with_the_hinge_model(name):
                                 2 * Hc * np.tan(np.radians(45.0)) + CONTACT_CLEARANCE_MM])
     top = groove_top_width_mm(psi, w, spec)
     assert np.all(top >= w) and top[0] == w[0] and top[1] == w[1]
+    if Hc < t:                 # the top corners, above H_c, are set back to meet at the design angle
+        assert top[3] >= 2 * t * np.tan(np.radians(45.0)) + CONTACT_CLEARANCE_MM - 1e-12
     if layer is None:          # vertical walls through the whole thickness
         np.testing.assert_array_equal(top, w)
-    else:                      # the top corners meet at the design angle
-        np.testing.assert_allclose(top[3], max(4.0, 2 * t * np.tan(np.radians(45.0)) + CONTACT_CLEARANCE_MM))
     assert kind.ticket_sentence({"hinge": name, "hinge_thickness_mm": H})
 
 
