@@ -8,12 +8,15 @@ z = 0 the inner side (touching the arm, carrying the crease lines of the folded
 form) and +z the outer side.  The *tray frame* is the printer's build tray:
 origin at a tray corner, z up, mm; the part lies flat with its lowest point at z = 0.
 
-The FOLD file is read and validated by :mod:`design.fold_file`.  Modules: hinge (the crease model:
-width needed, strains, margin; pure NumPy), fold_check, thumb_hole, closure, embody
-(manifold3d bodies), folded_solid (panels in their folded pose: collisions, arm intrusion),
-threemf (lib3mf writer, strict read-back, tray placement), ticket, render, stage
-(:func:`fabrication.stage.run_fabrication`), cli, coupon (``orthosis coupon``).
+The FOLD file is read and validated by :mod:`design.fold_file`; the crease model (width
+needed, strains, margin) is :mod:`mechanics.hinge`.  Modules: fold_check (does every crease fold
+as far as it must within its allowables), thumb_hole, closure (holes or strap slots through the
+overlap), embody (manifold3d bodies), folded_solid (panels in their folded pose: collisions, arm
+intrusion), threemf (lib3mf writer, strict read-back, tray placement), writers (package: one
+print-format writer per module, e.g. ``3mf`` and ``stl``), ticket, render (tray and folded-solid
+PNGs), label (stroke font for engraved labels), stage (:func:`fabrication.stage.run_fabrication`),
+cli (``orthosis fabricate``), coupon (``orthosis coupon``).
 docs/fabrication_mechanics.md explains the crease mechanics.
-All numerical tolerances live in :mod:`fabrication.tolerances`, option parsing helpers
-in :mod:`fabrication.options`.
+All numerical tolerances live in :mod:`fabrication.tolerances`; the stage's options
+(:class:`fabrication.stage.FabricationOptions`) are parsed in :mod:`fabrication.stage`.
 """
