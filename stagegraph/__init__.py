@@ -13,11 +13,13 @@ below the studio and the workflow, which use it.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shlex
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 AUTO = "auto"
@@ -86,6 +88,22 @@ def reconstruction_source(config: Mapping) -> str:
     """The photos folder or the scan file the reconstruction reads."""
     inp = config["input"]
     return inp["scan"] if inp.get("scan") else inp["photos"]
+
+
+def source_digest(config: Mapping) -> str:
+    """SHA-256 of the reconstruction's input by content: every file of the photos folder (name,
+    size, bytes; sorted by name) or the scan file.  A rule param, so a photo replaced in place,
+    under its old name and even its old mtime, still reruns the reconstruction; "" when the source
+    is missing (the stage then says what is wrong)."""
+    path = Path(reconstruction_source(config))
+    files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else ([path] if path.is_file() else [])
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f"{f.name}\0{f.stat().st_size}\0".encode())
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest() if files else ""
 
 
 def sweep_options_json(config: Mapping) -> str:

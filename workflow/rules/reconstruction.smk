@@ -12,6 +12,8 @@ rule reconstruct:
         **stage_outputs("reconstruct"),
     params:
         args=stage_args("reconstruct"),
+        # the photos or scan by content (not by the folder's mtime): a changed photo reruns the stage
+        source_sha256=lambda wildcards: stagegraph.source_digest(CASES[wildcards.case]),
     threads: workflow.cores
     resources:
         mem_mb=8000,
