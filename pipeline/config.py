@@ -116,6 +116,9 @@ def _schema_error_line(error, section: str = "") -> str:
     if error.validator in ("pattern", "maxLength") and key == "case":
         return (f"{key}: {error.instance!r} is not a plain folder name; expected 1 to 100 letters, digits, '_', '-' "
                 "or '.', not starting with '.' (outputs go to results/{case}/)")
+    if error.validator == "maxLength":
+        return (f"{key}: a text of {len(error.instance)} characters is not accepted; expected at most "
+                f"{error.validator_value} characters")
     if error.validator in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
         return f"{key}: {error.instance!r} is not accepted; expected {_range_text(error.schema)}"
     if error.validator in ("minItems", "maxItems"):

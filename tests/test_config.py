@@ -117,3 +117,22 @@ def test_docs_key_table_is_generated_from_the_schema():
 
     doc = DOC_PATH.read_text()
     assert render(doc) == doc, "docs/config.md is out of date: run `python -m pipeline.config_doc`"
+
+
+@pytest.mark.parametrize("override, message", [
+    ({"sweep": {"shards": 100000}}, "sweep.shards: 100000 is not accepted; expected a value from 1 to 1024"),
+    ({"design": {"polygon_degree": 1500}}, "design.polygon_degree: 1500 is not accepted; expected a value from 3 to 16"),
+    ({"sweep": {"polygon_degrees": [5, 40]}}, "sweep.polygon_degrees[1]: 40 is not accepted; expected a value from 3 to 16"),
+    ({"reconstruction": {"max_num_features": 10 ** 20}}, "reconstruction.max_num_features: 100000000000000000000 is not "
+                                                         "accepted; expected a value from 256 to 65536"),
+    ({"fabrication": {"patient_label": "x" * 200_000}}, "fabrication.patient_label: a text of 200000 characters is not "
+                                                        "accepted; expected at most 200 characters"),
+])
+def test_sizes_that_would_exhaust_the_machine_are_refused_in_one_line(override, message):
+    from pipeline.config import validate_config
+    from pipeline.errors import InputError
+
+    config = {"case": "t", "input": {"scan": str(REPO / "data/synthetic_arm/arm_mesh.ply")}, **override}
+    with pytest.raises(InputError) as err:
+        validate_config(config, "t.yaml")
+    assert str(err.value) == f"t.yaml: {message}"

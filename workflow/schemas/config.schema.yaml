@@ -91,8 +91,9 @@ properties:
       max_num_features:
         type: integer
         minimum: 256
+        maximum: 65536
         default: 4096
-        description: SIFT features per image (matching time grows with its square)
+        description: SIFT features per image (matching time grows with its square; more than 65536 a photo is beyond what COLMAP's matcher is built for)
       dense_max_image_size_px:
         type: integer
         minimum: 256
@@ -211,7 +212,7 @@ properties:
         minimum: 2
         default: 7
         description: number of cuts with heights_mm auto (the paper's design has 7)
-      polygon_degree: {type: integer, minimum: 3, default: 5}
+      polygon_degree: {type: integer, minimum: 3, maximum: 16, default: 5, description: "polygon degree n (sides of each ring); at most 16, whose sides are already under 2 cm on a forearm"}
       weights:
         type: array
         items: {type: number, minimum: 0}
@@ -269,7 +270,7 @@ properties:
       min_gap_mm: {type: number, exclusiveMinimum: 0, default: 30, description: consecutive cuts of S at least this far apart}
       polygon_degrees:
         type: array
-        items: {type: integer, minimum: 3}
+        items: {type: integer, minimum: 3, maximum: 16}
         minItems: 1
         default: [5, 6, 7]
         description: polygon degrees n of the grid
@@ -292,7 +293,7 @@ properties:
           panel beside it, and the smallest panels of the grid on a forearm (inradius about 7 mm)
           then keep an 8 mm circle (a 5 mm closure hole with its 1.5 mm margin) and a third of
           their area, typical ones (about 10 mm) half (docs/selection.md)
-      shards: {type: integer, minimum: 1, default: 8, description: "jobs the grid is split into (design j of subset s goes to shard (s + j) mod shards, so every shard mixes the grid's ζ, n and w)"}
+      shards: {type: integer, minimum: 1, maximum: 1024, default: 8, description: "jobs the grid is split into, at most 1024 (design j of subset s goes to shard (s + j) mod shards, so every shard mixes the grid's ζ, n and w)"}
       limit:
         type: [integer, "null"]
         minimum: 1
@@ -539,6 +540,7 @@ properties:
           to change, warn writes the print job anyway
       patient_label:
         type: [string, "null"]
+        maxLength: 200
         default: null
         description: written into the 3MF and the ticket only when set (no patient data otherwise)
       render: {type: boolean, default: true, description: write fabrication/render.png}
