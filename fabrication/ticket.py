@@ -22,6 +22,17 @@ SUPPORT_RATIONALE = (
     "finish keeps support material off the top face.)")
 
 
+
+MARKDOWN_SPECIAL = frozenset("\\`*_{}[]()<>#+-.!|~&")
+
+
+def markdown_text(text: str) -> str:
+    """``text`` as literal Markdown: every character that can start markup (emphasis, code, links,
+    HTML, entities, headings, lists, tables) backslash-escaped, line breaks as spaces, so a label
+    cannot become markup or HTML in whatever viewer opens ticket.md."""
+    flat = " ".join(str(text).split())
+    return "".join("\\" + ch if ch in MARKDOWN_SPECIAL else ch for ch in flat)
+
 def material_rows(bodies: list[dict]) -> list[dict]:
     """Per-body volume and estimated mass.  bodies: [{role, name, material, volume_mm3, density_g_cm3, ...}]."""
     rows = []
@@ -132,7 +143,7 @@ def ticket_markdown(t: dict) -> str:
     p, fc, th, cl = t["placement"], t["fold_check"], t["thumb_hole"], t["closure"]
     lines = [f"# Print ticket: origami orthosis ({t['software']})", ""]
     if t.get("patient_label"):
-        lines += [f"Label: {t['patient_label']}", ""]
+        lines += [f"Label: {markdown_text(t['patient_label'])}", ""]
     lines += size_check_markdown(t.get("size_check"))
     lines += [f"Printer: **{t['printer']['name']}**, tray {_fmt(t['printer']['tray_mm'])} mm. "
               f"File: `{t['files']['3mf']['name']}` (sha256 {t['files']['3mf']['sha256'][:16]}...).", "",

@@ -221,12 +221,14 @@ def test_part_rotated_to_fit_a_narrow_tray(inputs, tmp_path):
 
 def test_patient_label_only_when_configured(inputs, tmp_path):
     t = run_fabrication(inputs["fold"], inputs["design"], None, tmp_path,
-                        {"render": False, "patient_label": "trial 7, left arm", "closure": {"kind": "slots",
+                        {"render": False, "patient_label": "trial 7, <b>left</b> arm", "closure": {"kind": "slots",
                                                                                       "slot_length_mm": 12}},
                         crop=CROP_NO_THUMB)
-    assert t["patient_label"] == "trial 7, left arm" and t["closure"]["kind"] == "slots"
+    assert t["patient_label"] == "trial 7, <b>left</b> arm" and t["closure"]["kind"] == "slots"
     meta = {m.get("name"): m.text for m in _model(tmp_path / "orthosis.3mf").findall(f"{CORE}metadata")}
-    assert any(k.endswith(":patient_label") and v == "trial 7, left arm" for k, v in meta.items())
+    assert any(k.endswith(":patient_label") and v == "trial 7, <b>left</b> arm" for k, v in meta.items())
+    # in ticket.md the label is text, never markup
+    assert "Label: trial 7, \\<b\\>left\\</b\\> arm" in (tmp_path / "ticket.md").read_text()
 
 
 def test_cli_in_process(inputs, tmp_path, capsys):
