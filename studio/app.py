@@ -121,6 +121,13 @@ class Studio:
         self.config_path, self.workdir, self.cores = Path(config_path), workdir, cores
         self.save_default = save_path
         self.server = viser.ViserServer(host=host, port=port, label="Orthosis studio", verbose=False)
+        if port and self.server.get_port() != port:
+            # viser moves on to the next free port; a user typing the URL they asked for would reach
+            # whatever else holds that port, so say so instead
+            taken = self.server.get_port()
+            self.server.stop()
+            raise InputError(f"--port: {port} is taken on {host} (the next free one is {taken}); expected a free port "
+                             "(--port)")
         self.server.scene.set_up_direction("+z")
         # no shadow maps and no environment map: each costs a software renderer (a machine without a
         # GPU) frame time on every redraw, and a design view needs neither; the default lights stay,

@@ -312,3 +312,18 @@ def test_studio_refuses_bad_options_in_one_line(args, key, capsys):
     assert main(["studio", "--config", str(REPO / "configs" / "config.yaml"), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and key in err[0] and "expected" in err[0]
+
+
+def test_studio_says_when_its_port_is_taken(capsys):
+    """viser would move to the next free port; the studio refuses instead, in one line."""
+    import socket
+
+    from orthosis.cli import main
+
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen(1)
+        port = holder.getsockname()[1]
+        assert main(["studio", "--config", str(REPO / "configs" / "config.yaml"), "--port", str(port)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--port: {port} is taken" in err[0] and "expected a free port" in err[0]
