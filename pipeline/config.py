@@ -340,18 +340,57 @@ def validate_config(config: dict, source: str = "config", base_dir: str | Path =
     return config
 
 
-def load_config(path: str | Path, base_dir: str | Path = ".") -> dict:
-    """Read a YAML config file and validate it (see :func:`validate_config`)."""
+class _DuplicateKey(Exception):
+    def __init__(self, key, line: int, first: int):
+        super().__init__(key)
+        self.key, self.line, self.first = key, line, first
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, except that a key given twice in one mapping is an error (PyYAML keeps
+    the last one silently, so a typo'd override would win unnoticed)."""
+
+
+def _construct_strict_mapping(loader, node, deep=False):
+    seen: dict = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        line = key_node.start_mark.line + 1
+        if key in seen:
+            raise _DuplicateKey(key, line, seen[key])
+        seen[key] = line
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_strict_mapping)
+
+
+def read_config_file(path: str | Path) -> dict:
+    """A config file's YAML mapping, unvalidated; InputError naming the file (and line) when it is
+    missing, empty, not YAML, not a mapping, or gives a key twice."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: config file not found")
+        raise InputError(f"{path}: config file not found; expected a YAML file such as configs/config.yaml")
     try:
-        config = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
+        config = yaml.load(path.read_text(), Loader=_StrictLoader)
+    except _DuplicateKey as dup:
+        raise InputError(f"{path}:{dup.line}: key {dup.key!r} is given twice (first at line {dup.first}); expected "
+                         "each key once") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
         mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise InputError(f"{path}: not valid YAML{where}") from None
-    return validate_config(config, str(path), base_dir)
+        where = f":{mark.line + 1}" if mark else ""
+        raise InputError(f"{path}{where}: not valid YAML; expected a YAML mapping of config keys") from None
+    if config is None:
+        raise InputError(f"{path}: the config is empty; expected a YAML mapping with at least case and input "
+                         "(or cases)")
+    if not isinstance(config, dict):
+        raise InputError(f"{path}: expected a YAML mapping of config keys, got {type(config).__name__}")
+    return config
+
+
+def load_config(path: str | Path, base_dir: str | Path = ".") -> dict:
+    """Read a YAML config file (:func:`read_config_file`) and validate it (see :func:`validate_config`)."""
+    return validate_config(read_config_file(path), str(path), base_dir)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -109,7 +109,7 @@ def test_cli_check_config_bad_file_exits_2(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "orthosis.cli", "check-config", str(path)],
                           cwd=REPO, capture_output=True, text=True)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == f"error: {path}: not valid YAML at line 2"
+    assert proc.stderr.strip() == f"error: {path}:2: not valid YAML; expected a YAML mapping of config keys"
 
 
 def test_docs_key_table_is_generated_from_the_schema():
@@ -136,3 +136,30 @@ def test_sizes_that_would_exhaust_the_machine_are_refused_in_one_line(override, 
     with pytest.raises(InputError) as err:
         validate_config(config, "t.yaml")
     assert str(err.value) == f"t.yaml: {message}"
+
+
+@pytest.mark.parametrize("text, message", [
+    ("case: a\nsweep: {shards: 2}\nsweep: {shards: 4}\n", ":3: key 'sweep' is given twice (first at line 2); expected each key once"),
+    ("case: a\ndesign:\n  n: 1\n  clearance_mm: 2\n  clearance_mm: 3\n", ":5: key 'clearance_mm' is given twice (first at line 4)"),
+    ("", ": the config is empty; expected a YAML mapping"),
+    ("a: [\n", ":2: not valid YAML; expected a YAML mapping of config keys"),
+    ("- a\n- b\n", ": expected a YAML mapping of config keys, got list"),
+])
+def test_a_config_file_that_is_not_a_clean_mapping_gets_one_line_with_its_line(tmp_path, text, message):
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as err:
+        load_config(path)
+    assert str(err.value).startswith(f"{path}{message}") and "\n" not in str(err.value)
+
+
+def test_snakemake_refuses_a_key_given_twice(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text(f"case: a\ninput: {{scan: {REPO / 'data/synthetic_arm/arm_mesh.ply'}}}\nsweep: {{shards: 2}}\n"
+                    "sweep: {shards: 4}\n")
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"), "-n",
+                           "--configfile", str(path), "--directory", str(tmp_path)],
+                          cwd=REPO, capture_output=True, text=True, env=env_with_venv())
+    assert proc.returncode != 0
+    assert f"error: {path}:4: key 'sweep' is given twice (first at line 3)" in proc.stderr
+    assert not (tmp_path / "results").exists()
