@@ -139,8 +139,10 @@ def test_sizes_that_would_exhaust_the_machine_are_refused_in_one_line(override, 
 
 
 @pytest.mark.parametrize("text, message", [
-    ("case: a\nsweep: {shards: 2}\nsweep: {shards: 4}\n", ":3: key 'sweep' is given twice (first at line 2); expected each key once"),
-    ("case: a\ndesign:\n  n: 1\n  clearance_mm: 2\n  clearance_mm: 3\n", ":5: key 'clearance_mm' is given twice (first at line 4)"),
+    ("case: a\nsweep: {shards: 2}\nsweep: {shards: 4}\n",
+     ":3: key 'sweep' is given twice (first at line 2); expected each key once"),
+    ("case: a\ndesign:\n  n: 1\n  clearance_mm: 2\n  clearance_mm: 3\n",
+     ":5: key 'clearance_mm' is given twice (first at line 4)"),
     ("", ": the config is empty; expected a YAML mapping"),
     ("a: [\n", ":2: not valid YAML; expected a YAML mapping of config keys"),
     ("- a\n- b\n", ": expected a YAML mapping of config keys, got list"),
