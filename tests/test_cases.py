@@ -142,7 +142,7 @@ def test_three_cases_in_one_run_each_get_their_print(three_cases):
         ticket = json.loads((out / "fabrication" / "ticket.json").read_text())
         assert ticket["fold_check"]["ok"] and ticket["fold_check"]["folded_solid"]["ok"], name
         source = json.loads((out / "reconstruction" / "report.json").read_text())["source"]
-        assert source.get("scan_units", units) == units, (name, source)
+        assert source["units"] == units and source["align"] == align, (name, source)
         assert (three_cases / "logs" / name / "fabrication.log").is_file()
     # the slim arm is the slim one, so the cases did not share anything by mistake
     circ = {n: json.loads((three_cases / "results" / n / "ellipses.json").read_text())["size_check"]["largest"]
