@@ -28,6 +28,7 @@ import yaml
 
 from mechanics.hinges import hinge_kinds
 from pipeline.errors import InputError
+from pipeline.io import write_text
 from pipeline.log import get_logger
 from studio.case import Case
 from studio.exact import Runner, Stopped, build_design, build_print, print_files
@@ -111,6 +112,20 @@ def parse_numbers(text: str, key: str) -> tuple[float, ...]:
     return values
 
 
+def _git_tracks(path: Path) -> bool:
+    """Whether ``path`` is a file of a git repository's index (False without git or outside a repository)."""
+    import subprocess
+
+    if not path.parent.is_dir():
+        return False
+    try:
+        proc = subprocess.run(["git", "-C", str(path.parent), "ls-files", "--error-unmatch", "--", path.name],
+                              capture_output=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return proc.returncode == 0
+
+
 class Studio:
     """The web app of one case.  ``Studio(config).url``; :meth:`wait_ready`; :meth:`stop`."""
 
@@ -120,12 +135,21 @@ class Studio:
 
         self.config_path, self.workdir, self.cores = Path(config_path), workdir, cores
         self.save_default = save_path
+        from studio.door import Door, install, open_door, pending
+
+        install()                    # the door: own origin and a per-launch token (studio/door.py)
+        self.door = Door(host, port)
+        pending(self.door)
         self.server = viser.ViserServer(host=host, port=port, label="Orthosis studio", verbose=False)
+        open_door(self.door, self.server.get_port())
         if port and self.server.get_port() != port:
             # viser moves on to the next free port; a user typing the URL they asked for would reach
             # whatever else holds that port, so say so instead
             taken = self.server.get_port()
             self.server.stop()
+            from studio.door import close_door
+
+            close_door(self.door)
             raise InputError(f"--port: {port} is taken on {host} (the next free one is {taken}); expected a free port "
                              "(--port)")
         self.server.scene.set_up_direction("+z")
@@ -158,7 +182,8 @@ class Studio:
 
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.port}"
+        """The page's URL with the per-launch token (requests without it are refused)."""
+        return f"http://{self.host}:{self.port}/?token={self.door.token}"
 
     # -- messages and progress ----------------------------------------------------------------
     def _build_gui_skeleton(self) -> None:
@@ -243,6 +268,9 @@ class Studio:
         with self._cond:
             self._cond.notify_all()
         self.server.stop()
+        from studio.door import close_door
+
+        close_door(self.door)
 
     # -- state changes ------------------------------------------------------------------------
     def set_state(self, state: State) -> None:
@@ -364,8 +392,9 @@ class Studio:
                 use = g.add_button("use this design")
                 use.on_click(cb(lambda e: self._use_sweep()))
         with g.add_folder("Save and print"):
-            default = self.save_default or (self.case.config_path.parent / f"{self.case.config_path.stem}.studio.yaml")
+            default = self.save_default or (self.case.results / "studio" / f"{self.case.config_path.stem}.studio.yaml")
             self.save_path = g.add_text("save as", initial_value=str(default))
+            self.overwrite = g.add_checkbox("overwrite an existing file", initial_value=False)
             save, prnt = g.add_button("Save"), g.add_button("Print")
             self.print_md = g.add_markdown("")
             self.downloads = []
@@ -501,26 +530,54 @@ class Studio:
         self._sync(self.state)
 
     # -- save and print -----------------------------------------------------------------------
-    def save(self, path=None) -> Path:
-        """Write the config of the current state (studio.live.config_for); returns its path."""
+    def save_roots(self) -> list[Path]:
+        """Where Save may write: the case's results folder, and the folder of --save when given."""
+        roots = [self.case.results]
+        if self.save_default:
+            given = Path(self.save_default).expanduser()
+            roots.append((given if given.is_absolute() else self.case.workdir / given).parent)
+        return [r.resolve() for r in roots]
+
+    def save_target(self, path, overwrite: bool = False) -> Path:
+        """The checked path Save writes: inside :meth:`save_roots` (symlinks resolved, so no ``../`` or
+        link leads out), not a file git tracks, not the case's config, and an existing file only with
+        ``overwrite`` (the page's checkbox).  InputError (one line) otherwise."""
+        raw = Path(str(path)).expanduser()
+        path = raw if raw.is_absolute() else self.case.workdir / raw
+        resolved = path.resolve()
+        roots = self.save_roots()
+        if not any(resolved == r or r in resolved.parents for r in roots):
+            raise InputError(f"save as: {raw} is outside where the studio saves; expected a file under "
+                             + " or ".join(str(r) for r in roots))
+        if resolved == self.case.config_path.resolve():
+            raise InputError(f"save as: {raw} is the case's own config; expected another file name")
+        if resolved.is_dir():
+            raise InputError(f"save as: {raw} is a folder; expected a file name ending in .yaml")
+        if resolved.suffix not in (".yaml", ".yml"):
+            raise InputError(f"save as: {raw} is not accepted; expected a file name ending in .yaml")
+        if _git_tracks(resolved):
+            raise InputError(f"save as: {raw} is a file git tracks; expected a new file name")
+        if resolved.exists() and not overwrite:
+            raise InputError(f"save as: {raw} exists; tick 'overwrite an existing file' to replace it, or expected "
+                             "a new file name")
+        return resolved
+
+    def save(self, path=None, overwrite: bool = False) -> Path:
+        """Write the config of the current state (studio.live.config_for) to :meth:`save_target`; returns its path."""
+        path = self.save_target(path or self.save_path.value, overwrite)
         state = self.state
         stack = self.live.stack_for(state)
         self.live.check(state, stack.E)                         # InputError: nothing is written
         cfg = config_for(self.case, state, stack.ellipse_range)
         validated(self.case, cfg)                                # the workflow accepts it
-        path = Path(path or self.save_path.value).expanduser()
-        if not path.is_absolute():
-            path = self.case.workdir / path
-        if path.resolve() == self.case.config_path:
-            raise InputError(f"save as: {path} is the case's own config; expected another file name")
         head = (f"# written by orthosis studio from {self.case.config_path.name}: the design shown "
                 f"(design.select manual); rebuild with\n#   snakemake --cores 4 --configfile {path.name}\n")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(head + yaml.safe_dump(cfg, sort_keys=False))
+        write_text(path, head + yaml.safe_dump(cfg, sort_keys=False))     # atomic: a temporary name, then renamed
         return path
 
     def _save(self) -> None:
-        path = self.save()
+        path = self.save(overwrite=bool(self.overwrite.value))
+        self.overwrite.value = False              # each overwrite is confirmed anew
         self.message(f"saved {path}: `snakemake --configfile {path.name}` builds the design shown")
 
     def wait_exact(self, timeout: float = 300.0):
