@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.errors import InputError
+
 AUTO = "auto"
 RESULTS = "results/{case}"
 LOGS = "logs/{case}"
@@ -365,3 +367,35 @@ def targets(config: Mapping, case: str) -> list[str]:
             continue
         out.extend(paths(STAGES[name].outputs(config), case).values())
     return out
+
+
+# Folders a stage owns whole (it replaces them, refusing one that holds anything else): with the
+# names it writes there.  reconstruction.reconstruct.RECONSTRUCTION_ENTRIES, checked by a test.
+OWNED_FOLDERS: dict[str, tuple[str, ...]] = {
+    f"{R}/reconstruction": ("points.ply", "report.json", "sparse", "images"),
+}
+
+
+def check_output_folders(config: Mapping, case: str) -> None:
+    """Refuse, before Snakemake deletes anything, output locations no stage may write: a folder on the
+    way to an output that is a symbolic link leading out of results/ (Snakemake would delete the old
+    outputs through it), an output that is a link, and an owned folder holding files its stage
+    does not write.  InputError naming the path."""
+    from pipeline.outdirs import check_owned_dir
+
+    results = Path("results").resolve()
+    for template, entries in OWNED_FOLDERS.items():
+        check_owned_dir(fill(template, case), entries)
+    for name in stages_for(config):
+        for path in paths(STAGES[name].outputs(config), case, shard=0).values():
+            p = Path(path)
+            if p.is_symlink():
+                raise InputError(f"{p}: an output is a symbolic link; expected a real file the stage replaces "
+                                 "(remove the link)")
+            for parent in [*reversed(p.parents)]:
+                if parent == Path(".") or not parent.is_symlink():
+                    continue
+                real = parent.resolve()
+                if real != results and results not in real.parents:
+                    raise InputError(f"{parent}: a symbolic link to {real}, outside results/; expected the case's "
+                                     "outputs below results/ (a rerun would delete files there)")
