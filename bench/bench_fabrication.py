@@ -1,4 +1,4 @@
-"""Benchmark: crease pattern -> 3MF (fabrication stage) against the issue's 10 s target.
+"""Benchmark: crease pattern -> 3MF (fabrication stage) against a 10 s target on 2 cores.
 
 No baseline: no other implementation of this step (crease pattern -> printable multi-material
 3MF) is available to run here, so the figure is checked against a target only (median

@@ -20,7 +20,7 @@ points inside the crop (z 30..200 mm; same crop for both).  Ours' dense cloud fi
 The two sides run one after the other in this one process (ours, stock, ours, ... with
 --repeat); the machine's load average is printed with them.
 
-Targets (issue "Reconstruction"): photos -> cropped cloud in <= 180 s for 40 photos on the
+Targets: photos -> cropped cloud in <= 180 s for 40 photos on the
 2-core CI machine, CPU only; on the arm between z = 30 and 200 mm at least 20,000 points whose
 distance to the true surface has median <= 0.5 mm and 95th percentile <= 2 mm; scale error <= 0.3 %.
 
