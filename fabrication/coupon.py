@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from manifold3d import CrossSection, Manifold, OpType
 
-from fabrication.embody import _body, check_bodies
+from fabrication.embody import body_of, check_bodies
 from fabrication.fold_check import crease_widths
 from design.fold_file import read_fold
 from mechanics.hinge import HingeSpec, crease_strains, margin
@@ -149,7 +149,7 @@ def build_coupon(rows: list[dict], spec: HingeSpec):
                 .translate((lab["origin_mm"][0], lab["origin_mm"][1], t - depth)) for lab in labels if lab]
     if engraved:                                         # open upwards: the panel's top face down to t - depth
         p_solid = p_solid - Manifold.batch_boolean(engraved, OpType.Add)
-    body_p, body_c = _body("coupon panels", p_solid), _body("coupon creases", c_solid)
+    body_p, body_c = body_of("coupon panels", p_solid), body_of("coupon creases", c_solid)
     return body_p, body_c, check_bodies(body_p.manifold, body_c.manifold), labels
 
 

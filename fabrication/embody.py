@@ -208,7 +208,7 @@ def mesh_defects(vertices_mm: np.ndarray, triangles: np.ndarray) -> dict:
             "degenerate_triangles": int(degenerate.sum())}
 
 
-def _body(name: str, solid: Manifold, logger: logging.Logger = log) -> Body:
+def body_of(name: str, solid: Manifold, logger: logging.Logger = log) -> Body:
     status = solid.status()
     if status.name != "NoError":
         raise RuntimeError(f"embodiment: the {name} body is not a valid manifold ({status.name})")
@@ -316,8 +316,8 @@ def embody(pattern: CreasePattern, crease_width_mm, thickness_mm: float,
             hulls = Manifold.compose([Manifold.hull_points(np.ascontiguousarray(q)) for q in pts])
             p_solid = p_solid ^ hulls
         c_solid = Manifold.extrude(sheet, h)
-    body_p = _body("panels", p_solid, logger)
-    body_c = _body("creases", c_solid, logger)
+    body_p = body_of("panels", p_solid, logger)
+    body_c = body_of("creases", c_solid, logger)
     checks = check_bodies(body_p.manifold, body_c.manifold)
     crease = pattern.assignment != "B"
     if hinge is None:

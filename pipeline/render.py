@@ -106,7 +106,7 @@ def set_camera(p, bounds: Sequence[float], view: tuple[float, float], zoom: floa
     p.reset_camera_clipping_range()
 
 
-def _bounds(*arrays: np.ndarray) -> tuple[float, ...]:
+def bounds_of(*arrays: np.ndarray) -> tuple[float, ...]:
     pts = np.vstack([np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in arrays if a is not None and len(a)])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     return (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
@@ -161,7 +161,7 @@ def _add_polylines(p, polylines: Sequence[np.ndarray] | None, color=(0.85, 0.1, 
                 p.add_mesh(poly, color=color, line_width=width, lighting=False)
 
 
-def _mesh(vertices: np.ndarray, faces: np.ndarray):
+def polydata(vertices: np.ndarray, faces: np.ndarray):
     import pyvista as pv
 
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -169,7 +169,7 @@ def _mesh(vertices: np.ndarray, faces: np.ndarray):
     return pv.PolyData(np.asarray(vertices, dtype=np.float64).reshape(-1, 3), cells)
 
 
-def _save(p, out_png: str | os.PathLike) -> Path:
+def save_screenshot(p, out_png: str | os.PathLike) -> Path:
     out = Path(out_png)
     with atomic_path(out) as tmp:
         p.screenshot(str(tmp))
@@ -177,7 +177,7 @@ def _save(p, out_png: str | os.PathLike) -> Path:
     return out
 
 
-def _label(p, text: str, position: str = "upper_left", size: int = 11) -> None:
+def corner_label(p, text: str, position: str = "upper_left", size: int = 11) -> None:
     """Text in a corner; VTK's built-in font has no Greek, so a few symbols are spelled out."""
     for sym, word in (("ζ", "zeta"), ("θ", "theta"), ("φ", "phi"), ("×", "x"), ("…", "...")):
         text = text.replace(sym, word)
@@ -199,16 +199,16 @@ def render_cloud_png(points_mm: np.ndarray, colors: np.ndarray | None, out_png: 
     pts, cols = subsample(points_mm, colors, max_points)
     if len(pts) == 0:
         raise ValueError("render_cloud_png: no points")
-    bounds = _bounds(_robust_box(pts), *(polylines or ()))
+    bounds = bounds_of(_robust_box(pts), *(polylines or ()))
     p = plotter(window_px, shape=(1, len(views)))
     for k, view in enumerate(views):
         p.subplot(0, k)
         _add_points(p, pts, cols, point_size)
         _add_polylines(p, polylines, radius_mm=line_radius_mm)
         set_camera(p, bounds, view, zoom=0.92, aspect=window_px[0] / len(views) / window_px[1])
-        _label(p, title if k == 0 else "", "upper_left", 11)
-        _label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
-    return _save(p, out_png)
+        corner_label(p, title if k == 0 else "", "upper_left", 11)
+        corner_label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
+    return save_screenshot(p, out_png)
 
 
 def render_mesh_on_cloud_png(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, out_png: str | os.PathLike,
@@ -222,9 +222,9 @@ def render_mesh_on_cloud_png(vertices: np.ndarray, faces: np.ndarray, points: np
     vertices: (V, 3) mm, faces: (F, 3) int; points: (N, 3) mm, grey unless ``point_colors`` is given.
     """
     pts, cols = subsample(points, point_colors, max_points)
-    mesh = _mesh(vertices, faces)
+    mesh = polydata(vertices, faces)
     edges = mesh.extract_all_edges()
-    bounds = _bounds(np.asarray(vertices).reshape(-1, 3), _robust_box(pts) if len(pts) else None)
+    bounds = bounds_of(np.asarray(vertices).reshape(-1, 3), _robust_box(pts) if len(pts) else None)
     p = plotter(window_px, shape=(1, len(views)))
     for k, view in enumerate(views):
         p.subplot(0, k)
@@ -233,9 +233,9 @@ def render_mesh_on_cloud_png(vertices: np.ndarray, faces: np.ndarray, points: np
         p.add_mesh(mesh, color=mesh_color, opacity=mesh_opacity, smooth_shading=False)
         p.add_mesh(edges, color=(0.45, 0.2, 0.0), line_width=2.0, lighting=False)
         set_camera(p, bounds, view, zoom=0.92, aspect=window_px[0] / len(views) / window_px[1])
-        _label(p, title if k == 0 else "", "upper_left", 11)
-        _label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
-    return _save(p, out_png)
+        corner_label(p, title if k == 0 else "", "upper_left", 11)
+        corner_label(p, view_titles[k] if k < len(view_titles) else "", "lower_left", 9)
+    return save_screenshot(p, out_png)
 
 
 def _rgb(colour) -> tuple[float, float, float]:
@@ -259,8 +259,8 @@ def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, obj
     if not bodies:
         raise ValueError("render_bodies_on_tray_png: no bodies")
     tray = pv.Box(bounds=(0.0, float(tray_mm[0]), 0.0, float(tray_mm[1]), -2.0, 0.0))
-    meshes = [(_mesh(v, f), _rgb(c), name) for v, f, c, name in bodies]
-    part = _bounds(*[m.points for m, _, _ in meshes])
+    meshes = [(polydata(v, f), _rgb(c), name) for v, f, c, name in bodies]
+    part = bounds_of(*[m.points for m, _, _ in meshes])
     aspect = window_px[0] / len(views) / window_px[1]
     p = plotter(window_px, shape=(1, len(views)))
     for k, view in enumerate(views):
@@ -272,14 +272,14 @@ def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, obj
             p.add_mesh(mesh, color=colour, smooth_shading=False, specular=0.1)
         if view == "top":
             set_camera(p, tray.bounds, TOP, zoom=0.95, parallel=True, aspect=aspect)
-            _label(p, title or "flat on the tray (top view)", "upper_left", 11)
-            _label(p, ",  ".join(name for _, _, name in meshes), "lower_left", 9)
+            corner_label(p, title or "flat on the tray (top view)", "upper_left", 11)
+            corner_label(p, ",  ".join(name for _, _, name in meshes), "lower_left", 9)
         elif view == "oblique":
             set_camera(p, part, OBLIQUE, zoom=0.95, aspect=aspect)
-            _label(p, title if k == 0 else "oblique view, true thickness", "upper_left", 10)
+            corner_label(p, title if k == 0 else "oblique view, true thickness", "upper_left", 10)
         else:
             raise ValueError(f"render_bodies_on_tray_png: unknown view {view!r}; expected 'top' or 'oblique'")
-    return _save(p, out_png)
+    return save_screenshot(p, out_png)
 
 
 def ellipse_polyline(center_mm: Sequence[float], theta_rad: float, a_mm: float, b_mm: float, n: int = 96,

@@ -176,12 +176,12 @@ def figure_fit_map(design_json, cloud_ply, ellipses_json, out_png) -> None:
     cmap = LinearSegmentedColormap.from_list("presses_gapes", [(0.0, "#b2182b"), (0.6 * zero, "#ef8a62"),
                                                               (zero, "#f7f7f7"), (min(1.0, zero + 0.35 * (1 - zero)),
                                                                                   "#67a9cf"), (1.0, "#2166ac")])
-    mesh = render._mesh(V, F)
+    mesh = render.polydata(V, F)
     mesh["gap (mm)"] = value
     views, titles = (render.FRONT, (90.0, 8.0)), ("front", "back")
     window = render.WINDOW_PX
     p = render.plotter(window, shape=(1, len(views)))
-    bounds = render._bounds(V)
+    bounds = render.bounds_of(V)
     for k, view in enumerate(views):
         p.subplot(0, k)
         p.add_mesh(mesh, scalars="gap (mm)", cmap=cmap, clim=(-press, gape), smooth_shading=False,
@@ -193,8 +193,8 @@ def figure_fit_map(design_json, cloud_ply, ellipses_json, out_png) -> None:
         title = (f"fit on the arm: mean gap {fit.get('mean_gap_mm', float('nan')):.2f} mm (clearance "
                  f"{fit.get('clearance_mm', float('nan')):g}), largest gap {fit.get('max_gap_mm', float('nan')):.1f} mm, "
                  f"largest protrusion {fit.get('protrusion_max_mm', float('nan')):.2f} mm") if k == 0 else ""
-        render._label(p, title, "upper_left", 10)
-        render._label(p, titles[k], "lower_left", 9)
-    render._save(p, out_png)
+        render.corner_label(p, title, "upper_left", 10)
+        render.corner_label(p, titles[k], "lower_left", 9)
+    render.save_screenshot(p, out_png)
 
 
