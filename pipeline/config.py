@@ -300,12 +300,22 @@ def _check_semantics(config: dict, base_dir: Path) -> None:
     inp = config["input"]
     photos, scan = inp.get("photos"), inp.get("scan")
     _check_input(inp)
+    for key, value in (("photos", photos), ("scan", scan)):
+        if value is not None and not str(value).strip():
+            raise InputError(f"input.{key}: an empty path is not accepted; expected "
+                             + ("a folder of JPEG/PNG photos" if key == "photos" else "a PLY, OBJ or STL file"))
     if photos is not None:
         folder = base_dir / photos
+        if folder.is_file():
+            raise InputError(f"input.photos: {photos!r} is a file; expected a folder of JPEG/PNG photos (or input.scan "
+                             "for a scan file)")
         if not folder.is_dir():
             raise InputError(f"input.photos: folder {photos!r} does not exist; expected a folder of JPEG/PNG photos")
     if scan is not None:
         path = base_dir / scan
+        if path.is_dir():
+            raise InputError(f"input.scan: {scan!r} is a folder; expected a PLY, OBJ or STL file (or input.photos for "
+                             "a folder of photos)")
         if not path.is_file():
             raise InputError(f"input.scan: file {scan!r} does not exist; expected a PLY, OBJ or STL file")
         if path.suffix.lower() not in {".ply", ".obj", ".stl"}:

@@ -165,3 +165,17 @@ def test_snakemake_refuses_a_key_given_twice(tmp_path):
     assert proc.returncode != 0
     assert f"error: {path}:4: key 'sweep' is given twice (first at line 3)" in proc.stderr
     assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.parametrize("inp, message", [
+    ({"photos": ""}, "input.photos: an empty path is not accepted; expected a folder of JPEG/PNG photos"),
+    ({"photos": "README.md"}, "input.photos: 'README.md' is a file; expected a folder of JPEG/PNG photos"),
+    ({"scan": "data"}, "input.scan: 'data' is a folder; expected a PLY, OBJ or STL file"),
+    ({"scan": " "}, "input.scan: an empty path is not accepted; expected a PLY, OBJ or STL file"),
+])
+def test_photos_or_scan_of_the_wrong_kind_get_one_line(inp, message):
+    config = {"case": "t", "input": inp,
+              "board": {"dictionary": "DICT_5X5_100", "squares_x": 7, "squares_y": 5, "square_mm": 40, "marker_mm": 30}}
+    with pytest.raises(InputError) as err:
+        validate_config(config, "t.yaml", base_dir=REPO)
+    assert str(err.value).startswith(f"t.yaml: {message}")
