@@ -195,7 +195,7 @@ def test_studio_in_chromium_edit_save_print_and_the_workflow_rebuilds_it(studio,
     assert st.shown.kind == "exact" and exact.group(2) == st.shown.digest()
 
     # Save: the config the workflow accepts, with the heights shown
-    saved = tmp_path / "saved.yaml"
+    saved = workdir / "results" / CASE / "studio" / "saved.yaml"      # Save writes only under results/{case}/
     _field(pg, "save as").fill(str(saved))
     pg.get_by_role("button", name="Save").click()
     pg.get_by_text(re.compile("saved .*saved.yaml")).wait_for(timeout=30_000)
@@ -327,3 +327,92 @@ def test_studio_says_when_its_port_is_taken(capsys):
         assert main(["studio", "--config", str(REPO / "configs" / "config.yaml"), "--port", str(port)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"--port: {port} is taken" in err[0] and "expected a free port" in err[0]
+
+
+
+# -- the studio's one door (studio/door.py) and where Save may write --------------------------------
+def _http(url, headers=None):
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(urllib.request.Request(url, headers=headers or {}), timeout=10) as r:
+            return r.status, dict(r.headers), r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, dict(e.headers), e.read()
+
+
+def _ws(st, origin, cookie=None):
+    """Open the studio's websocket as a client would; the handshake's HTTP status (101 when it opened)."""
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    headers = {"Cookie": cookie} if cookie else {}
+    try:
+        with connect(f"ws://{st.host}:{st.port}/", origin=origin, additional_headers=headers,
+                     subprotocols=["viser-v" + __import__("viser").__version__], open_timeout=10):
+            return 101
+    except InvalidStatus as exc:
+        return exc.response.status_code
+
+
+def test_the_page_needs_the_token_and_sets_its_cookie(studio):
+    st = studio[0]
+    base = f"http://{st.host}:{st.port}/"
+    assert _http(base)[0] == 403
+    assert _http(base + "?token=not-the-token")[0] == 403
+    status, headers, body = _http(st.url)
+    assert status == 200 and b"<html" in body.lower()
+    cookie = headers.get("Set-Cookie", "")
+    assert st.door.token in cookie and "HttpOnly" in cookie and "SameSite=Strict" in cookie
+
+
+def test_a_hostile_client_cannot_open_the_websocket(studio):
+    st = studio[0]
+    own = f"http://{st.host}:{st.port}"
+    cookie = f"{st.door.cookie}={st.door.token}"
+    assert _ws(st, "http://evil.example", cookie) == 403          # another site's page, even with the cookie
+    assert _ws(st, own) == 403                                    # the right origin without the token
+    assert _ws(st, own, f"{st.door.cookie}=guess") == 403
+    assert _ws(st, own, cookie) == 101                            # the studio's own page
+
+
+def test_save_writes_only_where_it_may(studio, tmp_path):
+    from pipeline.errors import InputError
+
+    st, workdir, _ = studio
+    results = workdir / "results" / CASE
+    for bad, why in [(tmp_path / "outside.yaml", "outside where the studio saves"),
+                     (results / ".." / ".." / "escape.yaml", "outside where the studio saves"),
+                     (REPO / "README.md", "outside where the studio saves"),
+                     (results / "studio" / "notes.txt", "expected a file name ending in .yaml")]:
+        with pytest.raises(InputError, match=why):
+            st.save(bad)
+        assert not (tmp_path / "outside.yaml").exists() and not (workdir / "escape.yaml").exists()
+    link = results / "studio" / "link.yaml"                        # a link that leads out is outside too
+    link.parent.mkdir(parents=True, exist_ok=True)
+    link.symlink_to(tmp_path / "target.yaml")
+    with pytest.raises(InputError, match="outside where the studio saves"):
+        st.save(link)
+    assert not (tmp_path / "target.yaml").exists()
+    target = results / "studio" / "kept.yaml"
+    target.write_text("# mine\n")
+    with pytest.raises(InputError, match="exists; tick 'overwrite an existing file'"):
+        st.save(target)
+    assert target.read_text() == "# mine\n"
+    assert st.save(target, overwrite=True) == target.resolve() and "design" in yaml.safe_load(target.read_text())
+
+
+def test_save_never_writes_a_tracked_file(studio, tmp_path):
+    """A file git tracks is refused even inside the results folder (e.g. a results/ kept under git)."""
+    from pipeline.errors import InputError
+
+    st, workdir, _ = studio
+    folder = workdir / "results" / CASE / "studio" / "tracked"
+    folder.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["git", "init", "-q", str(folder)], check=True)
+    (folder / "t.yaml").write_text("a: 1\n")
+    subprocess.run(["git", "-C", str(folder), "add", "t.yaml"], check=True)
+    with pytest.raises(InputError, match="is a file git tracks"):
+        st.save(folder / "t.yaml", overwrite=True)
+    assert (folder / "t.yaml").read_text() == "a: 1\n"
