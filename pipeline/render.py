@@ -247,39 +247,56 @@ def render_bodies_on_tray_png(bodies: Sequence[tuple[np.ndarray, np.ndarray, obj
                               tray_mm: Sequence[float], out_png: str | os.PathLike, title: str = "",
                               window_px: Sequence[int] = WINDOW_PX,
                               views: Sequence[str] = ("top", "oblique"), oblique_tray_opacity: float = 0.5) -> Path:
-    """Printable bodies lying on the printer tray: top view of the whole tray and an oblique close-up.
+    """Printable bodies lying on the printer tray: top view of the whole tray and an oblique close-up
+    (the fabrication stage's render.png; docs' overview figure).
 
     bodies: [(vertices (N, 3) tray-frame mm, triangles (M, 3), colour rgb(a) 0-255 or 0-1, name)];
     tray_mm: (x, y[, z]) build plate size, the tray spans [0, x] x [0, y] at z = 0;
     views: any of "top" (whole tray, parallel projection) and "oblique" (the part, true thickness);
     oblique_tray_opacity: 0 leaves the tray out of the oblique view.
     """
-    import pyvista as pv
-
     if not bodies:
         raise ValueError("render_bodies_on_tray_png: no bodies")
+    bad = [v for v in views if v not in ("top", "oblique")]
+    if bad:
+        raise ValueError(f"render_bodies_on_tray_png: unknown view {bad[0]!r}; expected 'top' or 'oblique'")
+    if not os.environ.get("DISPLAY"):
+        # without an X server VTK's default window only warns and falls back; ask for OSMesa directly
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkOSOpenGLRenderWindow")
+    import pyvista as pv
+
+    p = pv.Plotter(off_screen=True, shape=(1, len(views)), window_size=list(window_px), border=False)
     tray = pv.Box(bounds=(0.0, float(tray_mm[0]), 0.0, float(tray_mm[1]), -2.0, 0.0))
-    meshes = [(polydata(v, f), _rgb(c), name) for v, f, c, name in bodies]
-    part = bounds_of(*[m.points for m, _, _ in meshes])
-    aspect = window_px[0] / len(views) / window_px[1]
-    p = plotter(window_px, shape=(1, len(views)))
+    meshes = []
+    for verts, tris, colour, name in bodies:
+        faces = np.column_stack([np.full(len(tris), 3), tris]).ravel()
+        meshes.append((pv.PolyData(np.asarray(verts, dtype=np.float64), faces), np.asarray(_rgb(colour)), name))
     for k, view in enumerate(views):
         p.subplot(0, k)
+        p.set_background("white")
         opacity = 1.0 if view == "top" else oblique_tray_opacity
         if opacity > 0:
-            p.add_mesh(tray, color=(0.72, 0.76, 0.80), opacity=opacity)
-        for mesh, colour, _name in meshes:
-            p.add_mesh(mesh, color=colour, smooth_shading=False, specular=0.1)
+            p.add_mesh(tray, color=(0.72, 0.76, 0.80), opacity=opacity, show_edges=False)
+        for mesh, colour, name in meshes:
+            p.add_mesh(mesh, color=colour, smooth_shading=False, specular=0.1, label=name)
         if view == "top":
-            set_camera(p, tray.bounds, TOP, zoom=0.95, parallel=True, aspect=aspect)
-            corner_label(p, title or "flat on the tray (top view)", "upper_left", 11)
-            corner_label(p, ",  ".join(name for _, _, name in meshes), "lower_left", 9)
-        elif view == "oblique":
-            set_camera(p, part, OBLIQUE, zoom=0.95, aspect=aspect)
-            corner_label(p, title if k == 0 else "oblique view, true thickness", "upper_left", 10)
+            p.view_xy()
+            p.enable_parallel_projection()
+            p.add_text(title or "flat on the tray (top view)", font_size=10, color="black")
+            p.add_text(",  ".join(name for _, _, name in meshes), position="lower_left", font_size=9, color="black")
+            p.reset_camera(bounds=tray.bounds)
         else:
-            raise ValueError(f"render_bodies_on_tray_png: unknown view {view!r}; expected 'top' or 'oblique'")
-    return save_screenshot(p, out_png)
+            lo = np.min([m.points.min(axis=0) for m, _, _ in meshes], axis=0)
+            hi = np.max([m.points.max(axis=0) for m, _, _ in meshes], axis=0)
+            centre, size = 0.5 * (lo + hi), float(np.max(hi - lo))
+            p.camera_position = [(centre + np.array([0.25, -0.9, 0.6]) * size).tolist(), centre.tolist(), (0.0, 0.0, 1.0)]
+            p.reset_camera(bounds=(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))   # keeps the direction
+            p.add_text(title if (k == 0 and title) else "oblique view, true thickness", font_size=10, color="black")
+    out = Path(out_png)
+    with atomic_path(out) as tmp:
+        p.screenshot(str(tmp))
+    p.close()
+    return out
 
 
 def ellipse_polyline(center_mm: Sequence[float], theta_rad: float, a_mm: float, b_mm: float, n: int = 96,
