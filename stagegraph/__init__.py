@@ -205,8 +205,7 @@ def _gather_args(c, i, o, w):
     shards = i["shards"]
     shards = [shards] if isinstance(shards, str) else list(shards)
     return (["--shards-csv", *map(str, shards), "--ellipses", str(i["ellipses"]), "--cloud", str(i["cloud"]),
-             "--arm-cloud", str(i["arm"]), "--workers", str(w.get("threads", 1)),
-             "--options", sweep_gather_options_json(c), "--designs", str(o["designs"]),
+             "--arm-cloud", str(i["arm"]), "--options", sweep_gather_options_json(c), "--designs", str(o["designs"]),
              "--selected", str(o["selected"]), "--report", str(o["run_report"])])
 
 

@@ -40,12 +40,17 @@ def stage_outputs(stage, case_config=None):
 
 
 def stage_args(stage):
-    """A rule's params function: the stage's shell-quoted arguments.  A params value, so a change to a
-    config key the stage reads reruns it (and only it and what depends on it)."""
+    """A rule's params function: the stage's shell-quoted arguments, from the graph's own paths.  It
+    takes only the wildcards, so Snakemake compares it with the value it stored for the outputs (a
+    params function that asks for input, output or threads counts as derived and is not compared):
+    a change to a config key the stage reads reruns it, and only it and what depends on it."""
 
-    def args(wildcards, input, output, threads):
-        return stagegraph.shell_args(stage, CASES[wildcards.case], dict(input.items()), dict(output.items()),
-                                     {**dict(wildcards.items()), "threads": threads})
+    def args(wildcards):
+        case_config, extra = CASES[wildcards.case], {k: v for k, v in wildcards.items() if k != "case"}
+        s = stagegraph.STAGES[stage]
+        return stagegraph.shell_args(stage, case_config, stagegraph.paths(s.inputs(case_config), wildcards.case, **extra),
+                                     stagegraph.paths(s.outputs(case_config), wildcards.case, **extra),
+                                     dict(wildcards.items()))
 
     return args
 

@@ -45,7 +45,7 @@ rule sweep_gather:
         mem_mb=3072,
         runtime=30,
     shell:
-        "orthosis --log {log} {params.args}"
+        "orthosis --log {log} {params.args} --workers {threads}"
 
 
 # The sweep's figures, a job beside the design stage (which needs only selected.json).
