@@ -156,7 +156,9 @@ def match_features(database: Path, work_dir: Path, names: list[str], options: Re
 
     matcher, pairs = choose_pairs(names, options.matcher, board_poses)
     mopts = pycolmap.FeatureMatchingOptions()
-    mopts.num_threads = options.num_threads
+    # one thread: with more, two runs of the same photos gave models that differ in their last digits
+    # (and then in the points); matching is a few seconds of the reconstruction
+    mopts.num_threads = 1
     vopts = pycolmap.TwoViewGeometryOptions()
     vopts.ransac.random_seed = options.seed       # seeded RANSAC: the same inliers every run
     start = time.perf_counter()
