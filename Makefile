@@ -6,6 +6,9 @@ STAMP := $(VENV)/.setup-stamp
 CORES ?= 2
 CONFIG ?= configs/config.yaml
 SNAKEMAKE := $(VENV)/bin/snakemake
+# Snakemake reads --configfile before the workflow runs, with its own message (a traceback for a
+# missing file); the config check first gives one line naming the file and line instead.
+CHECK_CONFIG := $(VENV)/bin/orthosis check-config $(CONFIG) >/dev/null
 
 .PHONY: setup run test test-fast report board dataset lint dag slurm-test studio clean
 
@@ -16,6 +19,7 @@ $(STAMP): requirements.lock pyproject.toml scripts/setup.sh
 	touch $@
 
 run: setup
+	@$(CHECK_CONFIG)
 	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG) --printshellcmds
 
 # Includes the Slurm test (a real one-node cluster on localhost) when run as
@@ -43,11 +47,13 @@ lint: setup
 	echo "snakemake --lint: no lints (beside the conda/container one)"
 
 dag: setup
+	@$(CHECK_CONFIG)
 	$(SNAKEMAKE) -n --configfile $(CONFIG)
 
 # The HTML report of each case (self-contained): runs what is missing, then writes results/{case}/report.html
 # (one per case of a case sheet, each with that case's files only).
 report: setup
+	@$(CHECK_CONFIG)
 	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG)
 	@for case in $$($(VENV)/bin/python -c 'import sys, yaml; from pipeline.cases import workflow_cases; print(" ".join(workflow_cases(yaml.safe_load(open(sys.argv[1])), sys.argv[1])))' $(CONFIG)); do \
 	$(SNAKEMAKE) --cores $(CORES) --configfile $(CONFIG) --report results/$$case/report.html \

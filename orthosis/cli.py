@@ -24,6 +24,7 @@ import sys
 
 from pipeline import __version__
 from pipeline.errors import InputError
+from pipeline.room import os_error_line
 from pipeline.log import configure, log_to_file_only
 
 # subcommand -> (module, one-line help).  Modules are imported lazily so that
@@ -36,7 +37,7 @@ def register(name: str, module: str, help_text: str) -> None:
 
 
 register("synthetic-arm", "reconstruction.synthetic.cli", "generate the bundled synthetic arm dataset")
-register("check-config", "pipeline.config", "validate a config file and print it with defaults filled in")
+register("check-config", "pipeline.check_config", "validate a config file and print it with defaults filled in")
 register("reconstruct", "reconstruction.cli_reconstruct", "photos or a scan -> metric point cloud in the board frame")
 register("landmarks", "reconstruction.cli_landmarks", "find base, wrist, thumb and fingers: the automatic crop and ellipse range")
 register("crop", "reconstruction.cli_crop", "clean the cloud and crop base, fingers and thumb")
@@ -138,6 +139,14 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         log_to_file_only(f"error: {exc}")
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        line = os_error_line(exc)       # a full disk, a read-only folder: the user's to fix, in one line
+        if line is None:
+            log_to_file_only(f"error: {args.stage} failed: {type(exc).__name__}: {exc}", exc_info=True)
+            raise
+        log_to_file_only(f"error: {line}")
+        print(f"error: {line}", file=sys.stderr)
         return 2
     except Exception as exc:
         log_to_file_only(f"error: {args.stage} failed: {type(exc).__name__}: {' '.join(str(exc).split())}",

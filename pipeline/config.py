@@ -12,7 +12,6 @@ stages' option dataclasses and their ``--options`` on the command line.  Every f
 
 from __future__ import annotations
 
-import argparse
 import copy
 import functools
 import json
@@ -379,6 +378,8 @@ def read_config_file(path: str | Path) -> dict:
     """A config file's YAML mapping, unvalidated; InputError naming the file (and line) when it is
     missing, empty, not YAML, not a mapping, or gives a key twice."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a config file; expected a YAML file such as configs/config.yaml")
     if not path.is_file():
         raise InputError(f"{path}: config file not found; expected a YAML file such as configs/config.yaml")
     try:
@@ -401,11 +402,3 @@ def read_config_file(path: str | Path) -> dict:
 def load_config(path: str | Path, base_dir: str | Path = ".") -> dict:
     """Read a YAML config file (:func:`read_config_file`) and validate it (see :func:`validate_config`)."""
     return validate_config(read_config_file(path), str(path), base_dir)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("configfile", nargs="?", default="configs/config.yaml")
-
-
-def run(args: argparse.Namespace) -> None:
-    print(json.dumps(load_config(args.configfile), indent=2))

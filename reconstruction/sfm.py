@@ -90,7 +90,14 @@ def extract_features(database: Path, image_dir: Path, images: list[WorkingImage]
         groups.setdefault((im.width, im.height, round(im.focal_px, 1)), []).append(im)
     done, total, start = 0, len(images), time.perf_counter()
     database.parent.mkdir(parents=True, exist_ok=True)
-    pycolmap.Database.open(database).close()
+    try:
+        pycolmap.Database.open(database).close()
+    except Exception:
+        # COLMAP says only "No registered database factory succeeded" for a full or read-only disk
+        from pipeline.room import MIB, check_room
+
+        check_room(database.parent, 16 * MIB)
+        raise
     for (w, h, f), members in groups.items():
         reader = pycolmap.ImageReaderOptions()
         reader.camera_model = options.camera_model

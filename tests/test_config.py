@@ -155,6 +155,42 @@ def test_a_config_file_that_is_not_a_clean_mapping_gets_one_line_with_its_line(t
     assert str(err.value).startswith(f"{path}{message}") and "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("name, text, message", [
+    ("missing.yaml", None, ": config file not found; expected a YAML file such as configs/config.yaml"),
+    ("folder.yaml", "DIR", ": is a folder, not a config file; expected a YAML file"),
+    ("bad.yaml", "case: a\ninput: [\n", ":3: not valid YAML; expected a YAML mapping of config keys"),
+    ("empty.yaml", "", ": the config is empty; expected a YAML mapping"),
+    ("dup.yaml", "case: a\ncase: b\n", ":2: key 'case' is given twice (first at line 1); expected each key once"),
+])
+def test_make_run_names_a_config_file_it_cannot_read_in_one_line_before_snakemake(tmp_path, name, text, message):
+    """Snakemake reads --configfile before the workflow (a missing one gives its traceback), so the
+    Makefile's run, dag and report check the config first.  -o setup: the environment is the one
+    running this test."""
+    path = tmp_path / name
+    if text == "DIR":
+        path.mkdir()
+    elif text is not None:
+        path.write_text(text)
+    for target in ("run", "dag", "report"):
+        proc = subprocess.run(["make", "-s", "-o", "setup", "-o", ".venv/.setup-stamp", target, f"CONFIG={path}"],
+                              cwd=REPO, capture_output=True, text=True, env=env_with_venv(), timeout=120)
+        assert proc.returncode != 0
+        errors = [line for line in proc.stderr.splitlines() if line.startswith("error: ")]
+        assert len(errors) == 1, proc.stderr
+        assert errors[0].startswith(f"error: {path}{message}") and "Traceback" not in proc.stderr
+        assert "Building DAG" not in proc.stdout + proc.stderr       # Snakemake never started
+
+
+def test_check_config_validates_a_case_sheet_config_case_by_case():
+    proc = subprocess.run([sys.executable, "-m", "orthosis.cli", "check-config", "configs/cases.yaml"],
+                          cwd=REPO, capture_output=True, text=True, env=env_with_venv())
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    cases = json.loads(proc.stdout)
+    assert "synthetic_arm" in cases and all(c["case"] == name for name, c in cases.items())
+
+
 def test_snakemake_refuses_a_key_given_twice(tmp_path):
     path = tmp_path / "c.yaml"
     path.write_text(f"case: a\ninput: {{scan: {REPO / 'data/synthetic_arm/arm_mesh.ply'}}}\nsweep: {{shards: 2}}\n"

@@ -73,3 +73,28 @@ def test_the_graph_knows_what_the_reconstruction_writes():
     from reconstruction.reconstruct import RECONSTRUCTION_ENTRIES
 
     assert stagegraph.OWNED_FOLDERS["results/{case}/reconstruction"] == tuple(RECONSTRUCTION_ENTRIES)
+
+
+def _outputs(folder):
+    return {p: p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_rerun_that_fails_its_check_keeps_every_old_output_byte_for_byte(tmp_path):
+    """Snakemake deletes a job's outputs before it runs unless they are flagged update(); the
+    workflow flags all of them, so a rerun refused by the stage's own check restores them."""
+    _case(tmp_path)
+    first = _run(tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    old = _outputs(tmp_path / "results" / "c" / "reconstruction")
+    assert len(old) >= 3
+    # the same cloud read in metres is 400 m across: the stage refuses it, after Snakemake has begun the job
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump({"case": "c", "input": {"scan": "scan.ply", "scan_units": "m"}}))
+    failed = _run(tmp_path)
+    assert failed.returncode != 0
+    assert "error: input.scan_units:" in failed.stderr, failed.stderr[-3000:]
+    assert _outputs(tmp_path / "results" / "c" / "reconstruction") == old
+    # and the next successful rerun replaces them (no stale backup is left behind to be restored later)
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump({"case": "c", "input": {"scan": "scan.ply"}}))
+    again = _run(tmp_path)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert set(_outputs(tmp_path / "results" / "c" / "reconstruction")) == set(old)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -36,7 +38,11 @@ def _snakemake(*args, cwd=REPO, check=True):
 def _ci_config(workdir: Path) -> Path:
     cfg = yaml.safe_load((REPO / "configs" / "config.yaml").read_text())
     cfg["case"] = CASE
-    cfg["input"]["photos"] = str(DATA / "images")
+    # a copy of the bundled photos, so a test may overwrite one in place
+    photos = workdir / "photos"
+    if not photos.exists():
+        shutil.copytree(DATA / "images", photos)
+    cfg["input"]["photos"] = str(photos)
     cfg.setdefault("design", {})["select"] = "auto"
     # n = 7: a 5-sided shell stands off the bundled forearm by 4 mm or more on its own, more than
     # the default 3 mm clearance allows (docs/fit.md), so the sweep would rightly pick none
@@ -318,6 +324,28 @@ def test_e2e_changing_one_value_reruns_only_what_depends_on_it(e2e):
     # the sweep (its shards, the 36,876 optimisations, do not rerun) and the design follows
     jobs = _rerun_jobs(workdir, cfg, ("fabrication", "crease_width_mm"), 2.5)
     assert {"sweep_gather", "fabricate"} <= jobs and "sweep_shard" not in jobs and "reconstruct" not in jobs, jobs
+
+
+@pytest.mark.slow
+def test_e2e_a_photo_overwritten_in_place_keeping_name_and_mtime_plans_the_reconstruction(e2e):
+    workdir = e2e.parents[1]
+    first, other = sorted((workdir / "photos").iterdir())[:2]
+    st, original = first.stat(), first.read_bytes()
+    try:
+        first.write_bytes(other.read_bytes())
+        os.utime(first, ns=(st.st_atime_ns, st.st_mtime_ns))
+        proc = _snakemake("-n", "--configfile", str(workdir / "ci.yaml"), "--directory", str(workdir))
+        jobs = _dry_run_jobs(proc.stdout + proc.stderr)
+        assert "reconstruct" in jobs, proc.stdout[-3000:]
+    finally:
+        first.write_bytes(original)
+        os.utime(first, ns=(st.st_atime_ns, st.st_mtime_ns))
+    proc = _snakemake("-n", "--configfile", str(workdir / "ci.yaml"), "--directory", str(workdir))
+    assert "Nothing to be done" in proc.stdout + proc.stderr
+
+
+def _dry_run_jobs(text: str) -> set:
+    return {line.split()[-1].rstrip(":") for line in text.splitlines() if line.startswith(("rule ", "localrule "))}
 
 
 def _rerun_jobs(workdir: Path, cfg: dict, key: tuple, value) -> set:

@@ -27,12 +27,18 @@ def stage_inputs(stage):
 
 
 def stage_outputs(stage, case_config=None):
-    """A rule's outputs (templates with {case}): report() and directory() as the graph says."""
+    """A rule's outputs (templates with {case}): report() and directory() as the graph says.
+
+    Every output is flagged update(): Snakemake then neither deletes it before the job runs nor
+    after the job fails; it copies it aside and puts the copy back if the job fails.  A stage
+    writes each output under a temporary name and renames it into place, so a finished stage's
+    outputs stay until its rerun has succeeded (docs/safety.md)."""
     out = {}
     for name, o in stagegraph.STAGES[stage].outputs(case_config or next(iter(CASES.values()))).items():
         path = o.path
         if o.directory:
             path = directory(path)
+        path = update(path)
         if o.caption:
             path = report(path, caption=o.caption, category=o.category)
         out[name] = path
