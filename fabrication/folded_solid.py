@@ -181,15 +181,18 @@ def penetration_depth_mm(va: np.ndarray, vb: np.ndarray) -> float:
     return float(overlap.min())
 
 
-def panel_collisions(pattern: CreasePattern, folded: FoldedPanels) -> list[dict]:
+def panel_collisions(pattern: CreasePattern, folded: FoldedPanels, which: str = "sheet") -> list[dict]:
     """Every colliding pair of folded panel pieces: [{faces, shared_edge, penetration_mm,
-    volume_mm3}] (shared_edge: the crease between them, or None), deepest first."""
+    volume_mm3}] (shared_edge: the crease between them, or None), deepest first.  which: "sheet"
+    the pairs of the sheet proper (the check); "overlap" the pairs with an overlap piece in them
+    (counted beside it, fabrication/crease_extras.py)."""
     boxes = np.array([np.concatenate([h.min(axis=0), h.max(axis=0)]) for h in folded.hull_vertices]).reshape(-1, 6)
     lo, hi = boxes[:, :3] - AABB_PAD_MM, boxes[:, 3:] + AABB_PAD_MM
     meet = np.all((lo[:, None] <= hi[None]) & (lo[None] <= hi[:, None]), axis=2)
     ii, jj = np.nonzero(np.triu(meet, 1))
     over = pattern.face_overlap[folded.face]
-    keep = (folded.face[ii] != folded.face[jj]) & ~over[ii] & ~over[jj]
+    either = over[ii] | over[jj]
+    keep = (folded.face[ii] != folded.face[jj]) & (either if which == "overlap" else ~either)
     ii, jj = ii[keep], jj[keep]
     edge_of = {}
     for e, (f0, f1) in enumerate(pattern.edge_faces):

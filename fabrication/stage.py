@@ -18,7 +18,8 @@ from manifold3d import CrossSection, OpType
 from fabrication.closure import ClosureOptions, closure_cutouts
 from fabrication.embody import embody, mesh_defects, rim_for
 from fabrication.fold_check import crease_widths, fold_check
-from fabrication.folded_solid import folded_solid_check
+from fabrication.crease_extras import crease_extras
+from fabrication.folded_solid import PENETRATION_TOL_MM, folded_solid_check
 from mechanics.hinge import HingeSpec
 from design.fold_file import read_fold
 from fabrication.thumb_hole import ThumbHoleOptions, thumb_hole
@@ -290,6 +291,7 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
     solid["arm_intrusion_tolerance_key"] = tol_key
     t_fs = time.perf_counter() - t_fs
     folds["folded_solid"] = solid
+    folds["extras"] = crease_extras(pattern, folded, widths, folds, spec.hinge_thickness_mm, PENETRATION_TOL_MM)
     folds["ok"] = bool(folds["ok"] and solid["ok"])
     if not solid["ok"]:
         msg = folded_solid_message(pattern, solid, opts, tol_key)

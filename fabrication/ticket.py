@@ -191,6 +191,25 @@ def size_check_markdown(check: dict | None) -> list[str]:
     return lines + [""]
 
 
+def crease_extras_lines(ex: dict | None) -> list[str]:
+    """The ticket.md lines on what the arc model leaves out (fabrication/crease_extras.py)."""
+    if not ex:
+        return []
+    sm, nm, sk, ov = ex["seam"], ex["neighbour_misfit"], ex["skin_side_compression"], ex["overlap_panels"]
+    return [f"- not in the fold check's arc model, counted on the folded pose (not gated; "
+            f"docs/fabrication_mechanics.md): {ex['findings']} finding(s)",
+            f"  - seam: the lifted overlap column stands off its neighbour by up to {sm['max_offset_mm']:.2f} mm at "
+            f"{sm['creases']} seam crease(s), a shear of {100 * sm['max_shear_strain']:.0f} % over the crease width; "
+            f"{sm['over_allowable']} over the tension allowable with it",
+            f"  - neighbour misfit: posed neighbours miss each other's crease line by up to "
+            f"{nm['max_misfit_mm']:.2f} mm (up to {100 * nm['max_misfit_strain']:.0f} % more strain); "
+            f"{nm['over_allowable']} crease(s) over the tension allowable with it",
+            f"  - skin-side compression (strip bent about its mid-surface): up to {100 * sk['max_strain']:.0f} %, "
+            f"{sk['over_allowable']} crease(s) over the {100 * sk['allowable_compressive_strain']:.0f} % allowed",
+            f"  - overlap panels in the collision test: {ov['colliding_pairs']} colliding pair(s) of "
+            f"{ov['pieces']} overlap piece(s), deepest {ov['max_penetration_mm']:.2f} mm"]
+
+
 def ticket_markdown(t: dict) -> str:
     """Human-readable summary of a ticket dict."""
     p, fc, th, cl = t["placement"], t["fold_check"], t["thumb_hole"], t["closure"]
@@ -245,6 +264,7 @@ def ticket_markdown(t: dict) -> str:
                   f"{fs['panel_collisions']} colliding panel pair(s), deepest {fs['max_penetration_mm']:.3f} mm "
                   f"(tolerance {fs['penetration_tolerance_mm']:g} mm); inner face into the arm {arm}: "
                   f"**{'ok' if fs['ok'] else 'FAILS'}**"]
+    lines += crease_extras_lines(fc.get("extras"))
     failing = [r for r in fc["creases"] if not r["ok"]]
     if failing:
         lines += [f"- **{'error' if fc['action'] == 'error' else 'warning'}: these creases fail at their width** "

@@ -83,6 +83,15 @@ def test_real_design_folds_without_collision_or_intrusion(gt_design, gt_run):
     worst = max(fc["creases"], key=lambda r: -r["fold_angle_deg"])
     assert worst["width_mm"] == pytest.approx(np.radians(-worst["fold_angle_deg"]) / 0.55, rel=1e-4)
     assert fc["max_tensile_strain"] == pytest.approx(0.55, abs=1e-5)
+    # what the arc model leaves out, counted: the seams stand off by about one sheet thickness (3 mm)
+    ex = fc["extras"]
+    assert ex["seam"]["creases"] >= 2 and ex["seam"]["max_offset_mm"] == pytest.approx(3.0, abs=0.6)
+    assert ex["overlap_panels"]["pieces"] == fs["overlap_pieces_not_checked"] > 0
+    assert 0 < ex["neighbour_misfit"]["max_misfit_mm"] < 3.0
+    assert ex["findings"] == (ex["seam"]["over_allowable"] + ex["neighbour_misfit"]["over_allowable"]
+                              + ex["skin_side_compression"]["over_allowable"] + ex["overlap_panels"]["colliding_pairs"])
+    md = (out / "ticket.md").read_text(encoding="utf-8")
+    assert "not in the fold check's arc model, counted on the folded pose" in md
 
 
 def test_ticket_gives_the_fit(gt_design, gt_run):
