@@ -173,3 +173,38 @@ def test_a_folded_crease_section_converges_and_strains_more_the_further_it_folds
         assert r["tension"]["corner"] > r["checked_tension"]
         assert r["peel_mpa"] > 0
     assert 1.6 < large["checked_tension"] / small["checked_tension"] < 2.4
+
+
+# -- fold stops: the gap elements' geometry -------------------------------------------------------
+
+def test_fold_stop_gaps_open_by_the_printed_clearance_at_the_design_angle(tmp_path):
+    """A 6 mm sheet on a Yoshimura tube (tests/fold_fixtures.py): its valleys need bevelled walls
+    (2 t tan(psi / 2) + 0.2 mm at the top exceeds the width the strain asks for), cut so that the
+    top corners meet with 0.2 mm to spare at the design angle.  The gap elements across them must
+    start with that clearance: a corner placed on the wrong side of its wall (a sign slip once
+    made them start 2 mm apart, through each other) shows here."""
+    import json
+
+    from design.fold_file import read_fold
+    from fabrication.stage import FabricationOptions, prepare_print
+    from fabrication.stiffness.build import build
+    from fold_fixtures import yoshimura_fold
+    from mechanics.hinges.base import CONTACT_CLEARANCE_MM
+    from pipeline.config import section_defaults
+
+    path = tmp_path / "tube.fold"
+    path.write_text(json.dumps(yoshimura_fold()))
+    pattern = read_fold(path)
+    fab = {**section_defaults("fabrication"), "thickness_mm": 6.0, "crease_width_mm": 0.5}
+    prep = prepare_print(pattern, None, None, FabricationOptions.from_dict(fab))
+    assert prep.emb.checks["bevelled_creases"] == int((pattern.fold_angle_deg > 0).sum()) > 0
+    st = {**section_defaults("stiffness"), "mesh": {"crease_mm": 3.0, "panel_mm": 16.0}}
+    frame = load_frame([{"center_mm": [0, 0, 30.0], "theta_rad": 0.0}, {"center_mm": [0, 0, 140.0], "theta_rad": 0.0}],
+                       None, "right")
+    built = build(prep, st, frame.long, True)
+    clearance = np.array([c for *_, c in built.stops])
+    assert len(clearance) > 100
+    # most pairs sit mid-crease, where the pose is the design's: the printed clearance, within the
+    # pattern's own misfit (a few tenths of a millimetre)
+    assert np.median(clearance) == pytest.approx(CONTACT_CLEARANCE_MM, abs=0.1)
+    assert np.percentile(clearance, 10) > 0.0

@@ -180,9 +180,10 @@ def fold_stop_pairs(prep, model: Model3D, dominant: np.ndarray, R: np.ndarray, T
         for k in chosen:
             d, j = tree.query(xyz[top[k]])
             kb = side[g][j]
-            # printed corners: the node moved into its panel by the bevel (z = t), with its face's motion
-            ca = np.append(xy[k] - np.sign(off[k]) * bevel * nrm, model.top_z)
-            cb = np.append(xy[kb] - np.sign(off[kb]) * bevel * nrm, model.top_z)
+            # printed corners: the node moved away from the crease line, into its own panel, by the
+            # bevel (z = t), with its face's motion
+            ca = np.append(xy[k] + np.sign(off[k]) * bevel * nrm, model.top_z)
+            cb = np.append(xy[kb] + np.sign(off[kb]) * bevel * nrm, model.top_z)
             pa = R[f] @ ca + T[f]
             pb = R[g] @ cb + T[g]
             vec = pb - pa
