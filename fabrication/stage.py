@@ -19,6 +19,7 @@ from fabrication.closure import ClosureOptions, closure_cutouts
 from fabrication.embody import embody, mesh_defects, rim_for
 from fabrication.fold_check import crease_widths, fold_check
 from fabrication.crease_extras import crease_extras
+from fabrication.crease_fe import CREASE_FE_PROCESSES, crease_fe_check
 from fabrication.folded_solid import PENETRATION_TOL_MM, folded_solid_check
 from mechanics.hinge import HingeSpec
 from design.fold_file import read_fold
@@ -107,6 +108,7 @@ class FabricationOptions:
     closure: ClosureOptions = field(default_factory=ClosureOptions)
     thumb_hole: ThumbHoleOptions = field(default_factory=ThumbHoleOptions)
     fold_check: str = _FAB["fold_check"]
+    crease_fe: bool = _FAB["crease_fe"]
     patient_label: str | None = _FAB["patient_label"]
     render: bool = _FAB["render"]
 
@@ -292,6 +294,13 @@ def run_fabrication(fold_path: str | Path, design_json: str | Path, points_ply: 
     t_fs = time.perf_counter() - t_fs
     folds["folded_solid"] = solid
     folds["extras"] = crease_extras(pattern, folded, widths, folds, spec.hinge_thickness_mm, PENETRATION_TOL_MM)
+    if opts.crease_fe:
+        folds["crease_fe"] = crease_fe_check(pattern, spec, widths, prep.tops, CREASE_FE_PROCESSES)
+        if folds["crease_fe"].get("applicable") and not folds["crease_fe"]["ok"]:
+            folds["ok"] = False
+            if opts.fold_check == "error":
+                raise InputError(folds["crease_fe"]["message"])
+            log.warning("%s", folds["crease_fe"]["message"])
     folds["ok"] = bool(folds["ok"] and solid["ok"])
     if not solid["ok"]:
         msg = folded_solid_message(pattern, solid, opts, tol_key)

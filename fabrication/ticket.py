@@ -191,6 +191,22 @@ def size_check_markdown(check: dict | None) -> list[str]:
     return lines + [""]
 
 
+def crease_fe_lines(fe: dict | None) -> list[str]:
+    """The ticket.md line on the crease cross-section FE (fabrication/crease_fe.py), when it ran."""
+    if not fe:
+        return []
+    if not fe.get("applicable"):
+        return [f"- crease cross-section FE: not run ({fe['reason']})"]
+    cal = fe["calibration"]
+    return [f"- crease cross-section FE (CalculiX, large deformation, neo-Hookean Agilus30): {fe['classes_count']} "
+            f"classes in {fe['fe_runs']} runs; strain averaged over 0.25 mm at its peak up to "
+            f"{100 * fe['max_tension']:.0f} % tension (allowed {100 * fe['allowable_tension']:.0f} %) and "
+            f"{-100 * fe['max_compression']:.0f} % compression (allowed {100 * fe['allowable_compression']:.0f} %); "
+            f"peel at the groove edge up to {fe['max_peel_mpa']:.2f} MPa; FE / arc model {cal['fe_over_arc_min']:.2f} to "
+            f"{cal['fe_over_arc_max']:.2f} (corner peak up to {cal['fe_over_arc_corner_max']:.2f}); smallest margin "
+            f"{fe['min_margin']:.3f}: **{'ok' if fe['ok'] else 'FAILS'}**"]
+
+
 def crease_extras_lines(ex: dict | None) -> list[str]:
     """The ticket.md lines on what the arc model leaves out (fabrication/crease_extras.py)."""
     if not ex:
@@ -264,7 +280,7 @@ def ticket_markdown(t: dict) -> str:
                   f"{fs['panel_collisions']} colliding panel pair(s), deepest {fs['max_penetration_mm']:.3f} mm "
                   f"(tolerance {fs['penetration_tolerance_mm']:g} mm); inner face into the arm {arm}: "
                   f"**{'ok' if fs['ok'] else 'FAILS'}**"]
-    lines += crease_extras_lines(fc.get("extras"))
+    lines += crease_extras_lines(fc.get("extras")) + crease_fe_lines(fc.get("crease_fe"))
     failing = [r for r in fc["creases"] if not r["ok"]]
     if failing:
         lines += [f"- **{'error' if fc['action'] == 'error' else 'warning'}: these creases fail at their width** "

@@ -208,10 +208,13 @@ def _principal_log(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(to_log(c + r), 0.0), np.minimum(to_log(c - r), 0.0)
 
 
-def crease_section_fe(psi_deg: float, width_mm: float, top_width_mm: float, thickness_mm: float,
+def crease_section_job(psi_deg: float, width_mm: float, top_width_mm: float, thickness_mm: float,
                       hinge_thickness_mm: float, *, mesh_mm: float | None = None, fillet_mm: float = 0.0,
-                      threads: int = 2, timeout_s: float = 120.0, keep_dir=None, load: str = "steps") -> dict:
-    """Fold one membrane crease's cross-section to ``psi_deg`` and return its peak strains.
+                       load: str = "steps", every_step: bool = False):
+    """The deck folding one membrane crease's cross-section to ``psi_deg``, and the function that
+    reads its result: (deck text, finish) with finish(ccx.Result or ccx.EngineError) -> the record
+    of :func:`crease_section_fe`.  The mesh (gmsh) is made here, in the calling thread; the engine
+    may then run anywhere.
 
     width_mm / top_width_mm: the groove's bottom (membrane) and top widths w, w_top; thickness_mm:
     the sheet t; hinge_thickness_mm: the membrane h; mesh_mm: element size at the groove corners
@@ -227,6 +230,10 @@ def crease_section_fe(psi_deg: float, width_mm: float, top_width_mm: float, thic
     ``fe_over_arc_corner`` the same with the corner peak; ``seconds``, ``converged``, ``elements``,
     ``nodes``, ``increments``.  When CalculiX does not converge, ``converged`` is False, the
     strains are NaN and ``error`` says why.
+
+    every_step (load "steps" only): also evaluate the section at the end of every step, i.e. at
+    every multiple of STEP_DEG up to psi when psi is one (a hyperelastic section's state depends on
+    its angle only, not on the path): ``along`` maps each step's angle (deg) to the same record.
     """
     t0 = time.perf_counter()
     w, wt, t, h = float(width_mm), float(top_width_mm), float(thickness_mm), float(hinge_thickness_mm)
@@ -261,19 +268,57 @@ def crease_section_fe(psi_deg: float, width_mm: float, top_width_mm: float, thic
     nh = agilus_neo_hooke()
     text += [nh.deck(), f"*SOLID SECTION,ELSET=MEMB,MATERIAL={nh.name}\n1.\n",
              ]
-    text.append(_loading(xy, turned, psi, load))
+    text.append(_loading(xy, turned, psi, load, every_step))
+    deck_text = "".join(text)
+
+    def finish(res) -> dict:
+        if isinstance(res, ccx.EngineError):
+            exc = res
+            nan = {"corner": math.nan, "averaged": math.nan, "x_mm": math.nan, "z_mm": math.nan, "region": ""}
+            return {**base, "tension": nan, "compression": dict(nan), "checked_tension": math.nan,
+                    "checked_compression": math.nan, "peel_mpa": math.nan, "fe_over_arc": math.nan,
+                    "fe_over_arc_corner": math.nan, "converged": False, "error": str(exc), "elements": n_elem,
+                    "increments": 0, "seconds": time.perf_counter() - t0}
+        # CalculiX stops with an error when an increment does not converge (EngineError above); the
+        # membrane's end-of-analysis print exists only when every step finished
+        converged = True
+        strains, stresses = res.last_per_time("strains", "MEMB"), res.last_per_time("stresses", "MEMB")
+        n_steps = len(strains)
+        out = None
+        along = {}
+        for k, (eb, sb) in enumerate(zip(strains, stresses), start=1):
+            psi_k = psi * k / n_steps if every_step else psi
+            rec = {**base, "psi_deg": math.degrees(psi_k), "arc_strain": h * abs(psi_k) / w,
+                   **_evaluate(xy, g, h, elems, bonded, eb, sb, psi_k)}
+            rec.update({"converged": bool(converged), "elements": n_elem, "increments": res.increments,
+                        "engine_seconds": res.seconds, "seconds": time.perf_counter() - t0})
+            along[round(math.degrees(psi_k), 6)] = rec
+            out = rec
+        if every_step:
+            out = {**out, "along": along}
+        return out
+
+    return deck_text, finish
+
+
+def crease_section_fe(psi_deg: float, width_mm: float, top_width_mm: float, thickness_mm: float,
+                      hinge_thickness_mm: float, *, mesh_mm: float | None = None, fillet_mm: float = 0.0,
+                      threads: int = 2, timeout_s: float = 120.0, keep_dir=None, load: str = "steps",
+                      every_step: bool = False) -> dict:
+    """Fold one membrane crease's cross-section to ``psi_deg`` and return its peak strains (the
+    record described in :func:`crease_section_job`)."""
+    text, finish = crease_section_job(psi_deg, width_mm, top_width_mm, thickness_mm, hinge_thickness_mm,
+                                      mesh_mm=mesh_mm, fillet_mm=fillet_mm, load=load, every_step=every_step)
     try:
-        res = ccx.run("".join(text), threads=threads, timeout_s=timeout_s, keep_dir=keep_dir, what="crease cross-section")
+        res = ccx.run(text, threads=threads, timeout_s=timeout_s, keep_dir=keep_dir, what="crease cross-section")
     except ccx.EngineError as exc:
-        nan = {"corner": math.nan, "averaged": math.nan, "x_mm": math.nan, "z_mm": math.nan, "region": ""}
-        return {**base, "tension": nan, "compression": dict(nan), "checked_tension": math.nan,
-                "checked_compression": math.nan, "peel_mpa": math.nan, "fe_over_arc": math.nan,
-                "fe_over_arc_corner": math.nan, "converged": False, "error": str(exc), "elements": n_elem,
-                "increments": 0, "seconds": time.perf_counter() - t0}
-    eb, sb = res.find("strains", "MEMB"), res.find("stresses", "MEMB")
-    # CalculiX stops with an error when an increment does not converge (EngineError above); the
-    # membrane's end-of-analysis print exists only when every step finished
-    converged = True
+        res = exc
+    return finish(res)
+
+
+def _evaluate(xy, g: dict, h: float, elems: dict, bonded: np.ndarray, eb, sb, psi: float) -> dict:
+    """Peaks, peel and the FE/arc ratios of one printed state (strain block eb, stress block sb) of
+    the section folded to ``psi`` (rad)."""
 
     # per element of the membrane: max / min principal log strain over its integration points
     ids = np.concatenate([i for i, _ in elems["MEMB"]])
@@ -309,14 +354,13 @@ def crease_section_fe(psi_deg: float, width_mm: float, top_width_mm: float, thic
     com = peak(el_min, el_mean[:, 1], -1.0)
     peel = _peel(xy, bonded, g, conn_of, pos, cent, sb, psi, edge_points)
     gov, gov_c = (ten["averaged"], ten["corner"]) if psi < 0 else (-com["averaged"], -com["corner"])
-    return {**base, "tension": ten, "compression": com, "checked_tension": ten["averaged"],
+    arc = h * abs(psi) / (2.0 * g["a"])
+    return {"tension": ten, "compression": com, "checked_tension": ten["averaged"],
             "checked_compression": com["averaged"], "peel_mpa": peel,
-            "fe_over_arc": gov / arc if arc > 0 else math.nan, "fe_over_arc_corner": gov_c / arc if arc > 0 else math.nan,
-            "converged": bool(converged), "elements": n_elem, "increments": res.increments,
-            "engine_seconds": res.seconds, "seconds": time.perf_counter() - t0}
+            "fe_over_arc": gov / arc if arc > 0 else math.nan, "fe_over_arc_corner": gov_c / arc if arc > 0 else math.nan}
 
 
-def _loading(xy: np.ndarray, turned: np.ndarray, psi: float, load: str) -> str:
+def _loading(xy: np.ndarray, turned: np.ndarray, psi: float, load: str, every_step: bool = False) -> str:
     """Steps turning the TURNED nodes rigidly by psi about the crease line (0, 0), HELD fixed.
 
     ``steps``: one step per STEP_DEG or less, each prescribing the nodes' exact rigid-rotation
@@ -349,7 +393,7 @@ def _loading(xy: np.ndarray, turned: np.ndarray, psi: float, load: str) -> str:
         u = np.column_stack([(c - 1.0) * p[:, 0] - s_ * p[:, 1], s_ * p[:, 0] + (c - 1.0) * p[:, 1]])
         bc = "".join(f"{i},1,1,{ux:.9g}\n{i},2,2,{uy:.9g}\n" for i, (ux, uy) in zip(turned, u))
         out.append(f"*STEP,NLGEOM,INC=1000\n*STATIC\n0.25,1.,1e-5,1.\n*BOUNDARY\nHELD,1,2,0.\n{bc}"
-                   f"{prints if k == n else ''}*END STEP\n")
+                   f"{prints if (k == n or every_step) else ''}*END STEP\n")
     return "".join(out)
 
 
@@ -442,17 +486,48 @@ def check_creases(psi_deg_array, width_array, top_width_array, thickness_mm: flo
     class's FE/arc ratio (averaged, governing sign) and their maximum, so the arc model's
     ``h |psi| / w`` times that maximum bounds the FE strain over this set of creases.
     """
+    from concurrent.futures import ThreadPoolExecutor
+
     t0 = time.perf_counter()
     groups = crease_classes(psi_deg_array, width_array, top_width_array, angle_step_deg, width_step_mm)
+    # one FE per (fold sense, width, top width), folded to the largest angle of its classes and read
+    # at every STEP_DEG on the way (the same numbers as one run per class, for the cost of the largest)
+    chains: dict[tuple, float] = {}
+    for c in groups["classes"]:
+        if c["psi_deg"] != 0.0:
+            key = (math.copysign(1.0, c["psi_deg"]), c["width_mm"], c["top_width_mm"])
+            chains[key] = max(chains.get(key, 0.0), abs(c["psi_deg"]))
+    chained = abs(angle_step_deg - STEP_DEG) < 1e-12
+
+    # meshes here (gmsh wants the main thread), the engine `threads` processes at a time
+    jobs = {key: crease_section_job(key[0] * chains[key], key[1], key[2], thickness_mm, hinge_thickness_mm,
+                                    mesh_mm=mesh_mm, fillet_mm=fillet_mm, every_step=chained) for key in chains}
+
+    def run(key):
+        try:
+            return ccx.run(jobs[key][0], threads=1, timeout_s=600.0, what="crease cross-section")
+        except ccx.EngineError as exc:
+            return exc
+
+    with ThreadPoolExecutor(max_workers=max(1, int(threads))) as pool:
+        done = {key: jobs[key][1](res) for key, res in zip(chains, pool.map(run, chains))}
     records = []
     for c in groups["classes"]:
         if c["psi_deg"] == 0.0:
             fe = {"checked_tension": 0.0, "checked_compression": 0.0, "fe_over_arc": math.nan, "converged": True,
                   "seconds": 0.0}
         else:
-            fe = crease_section_fe(c["psi_deg"], c["width_mm"], c["top_width_mm"], thickness_mm, hinge_thickness_mm,
-                                   mesh_mm=mesh_mm, fillet_mm=fillet_mm, threads=threads)
-        records.append({**c, **fe})
+            key = (math.copysign(1.0, c["psi_deg"]), c["width_mm"], c["top_width_mm"])
+            top = done[key]
+            if not top["converged"]:
+                fe = top
+            elif chained:
+                fe = top["along"][round(c["psi_deg"], 6)]
+            else:       # classes off the chain's steps: their own run
+                fe = crease_section_fe(c["psi_deg"], c["width_mm"], c["top_width_mm"], thickness_mm,
+                                       hinge_thickness_mm, mesh_mm=mesh_mm, fillet_mm=fillet_mm, threads=1)
+            fe = {k: v for k, v in fe.items() if k != "along"}
+        records.append({**fe, **c})
     k = groups["class_of"]
     ten = np.array([r["checked_tension"] for r in records])[k]
     com = np.array([r["checked_compression"] for r in records])[k]
@@ -467,4 +542,4 @@ def check_creases(psi_deg_array, width_array, top_width_array, thickness_mm: flo
             "allowable_tension": allowable_tension, "allowable_compression": allowable_compression,
             "calibration": {"fe_over_arc": ratios.tolist(),
                             "max": float(np.nanmax(ratios)) if np.isfinite(ratios).any() else math.nan},
-            "seconds": time.perf_counter() - t0}
+            "fe_runs": len(chains), "seconds": time.perf_counter() - t0}

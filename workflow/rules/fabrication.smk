@@ -49,7 +49,8 @@ for _k, (_pair, _cases) in enumerate(sorted(_FAB_GROUPS.items())):
             case="|".join(_re.escape(c) for c in sorted(_cases, key=len, reverse=True)),
         params:
             args=stage_args("fabricate"),
-        threads: 1
+        # the crease cross-section FE (fabrication.crease_fe) runs two CalculiX processes
+        threads: lambda wildcards: 2 if CASES[wildcards.case]["fabrication"]["crease_fe"] else 1
         resources:
             mem_mb=4000,
             runtime=10,

@@ -552,6 +552,15 @@ properties:
               a panel gets a vent only where its peak von Mises stress under the stiffness load cases,
               without vents, is below this share of the rigid material's allowable stress
               (stiffness.panel_allowable_mpa): a hole concentrates stress about threefold (Kirsch)
+      crease_fe:
+        type: boolean
+        default: false
+        description: >
+          also check every membrane crease with a large-deformation FE of its cross-section (CalculiX,
+          neo-Hookean Agilus30, one run per fold sense and width, about a minute on two cores): the
+          strain averaged over 0.25 mm at the groove edge against the allowables, the peak and the peel
+          stress at the edge, and the arc model's calibration (FE over arc); off by default, which keeps
+          make run within its three minutes (docs/fabrication_mechanics.md)
       fold_check:
         enum: [warn, error]
         default: error
