@@ -46,7 +46,8 @@ def model_run(prep, st: dict, frame, rigid, compliant, moments: dict) -> dict:
     asm = assemble(built.model, rigid, compliant, built.held, built.hand, built.ties, built.stops)
     t_build = time.perf_counter() - t0
     t0 = time.perf_counter()
-    raw = solve_cases(asm, frame, moments, bool(built.stops), int(st["threads"]), float(st["timeout_s"]), cases=CASES)
+    probe = float(st["hand_weight_moment_nm"]) if asm.unilateral else None
+    raw = solve_cases(asm, frame, moments, probe, int(st["threads"]), float(st["timeout_s"]), cases=CASES)
     t_fe = time.perf_counter() - t0
     k = {c: moments[c] / raw[c]["rotation_rad"][-1] for c in CASES}
     return {"nodes": len(built.model.xyz), "elements": len(built.model.wedges), "build_s": t_build, "fe_s": t_fe,

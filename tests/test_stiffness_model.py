@@ -175,32 +175,58 @@ def test_a_folded_crease_section_converges_and_strains_more_the_further_it_folds
     assert 1.6 < large["checked_tension"] / small["checked_tension"] < 2.4
 
 
-# -- fold stops: the gap elements' geometry -------------------------------------------------------
+# -- fold stops: their geometry and their contact ------------------------------------------------
 
-def test_fold_stop_gaps_open_by_the_printed_clearance_at_the_design_angle(tmp_path):
+def test_a_beam_landing_on_stops_carries_the_rest_of_the_load_on_them():
+    """The contact solver (mechanics/fe/contact.py) on the closed form: a cantilever whose tip
+    lands on stops after half its free deflection stops there, and the stops carry the rest."""
+    r = verify.cantilever_on_stop(clearance_share=0.5)
+    assert r["rel_error"] < 0.05 and r["active"] == 5
+    assert r["tip_deflection_mm"] == pytest.approx(r["clearance_mm"], rel=1e-6)
+
+
+def test_stops_release_when_the_load_pulls_away_or_never_reach():
+    free = verify.cantilever_strip()["fe"]
+    up = verify.cantilever_on_stop(force_n=-1.0)
+    assert up["fe"] == 0.0 and up["active"] == 0
+    assert -up["tip_deflection_mm"] == pytest.approx(free, rel=1e-3)
+    far = verify.cantilever_on_stop(clearance_share=1.2)
+    assert far["fe"] == 0.0 and far["active"] == 0
+    assert far["tip_deflection_mm"] == pytest.approx(free, rel=1e-3)
+
+
+@pytest.fixture(scope="module")
+def bevelled_tube(tmp_path_factory):
     """A 6 mm sheet on a Yoshimura tube (tests/fold_fixtures.py): its valleys need bevelled walls
     (2 t tan(psi / 2) + 0.2 mm at the top exceeds the width the strain asks for), cut so that the
-    top corners meet with 0.2 mm to spare at the design angle.  The gap elements across them must
-    start with that clearance: a corner placed on the wrong side of its wall (a sign slip once
-    made them start 2 mm apart, through each other) shows here."""
+    top corners meet with 0.2 mm to spare at the design angle."""
     import json
 
     from design.fold_file import read_fold
     from fabrication.stage import FabricationOptions, prepare_print
-    from fabrication.stiffness.build import build
     from fold_fixtures import yoshimura_fold
-    from mechanics.hinges.base import CONTACT_CLEARANCE_MM
     from pipeline.config import section_defaults
 
-    path = tmp_path / "tube.fold"
+    path = tmp_path_factory.mktemp("tube") / "tube.fold"
     path.write_text(json.dumps(yoshimura_fold()))
     pattern = read_fold(path)
     fab = {**section_defaults("fabrication"), "hinge": "membrane", "thickness_mm": 6.0, "crease_width_mm": 0.5}
     prep = prepare_print(pattern, None, None, FabricationOptions.from_dict(fab))
-    assert prep.emb.checks["bevelled_creases"] == int((pattern.fold_angle_deg > 0).sum()) > 0
     st = {**section_defaults("stiffness"), "mesh": {"crease_mm": 3.0, "panel_mm": 16.0}}
     frame = load_frame([{"center_mm": [0, 0, 30.0], "theta_rad": 0.0}, {"center_mm": [0, 0, 140.0], "theta_rad": 0.0}],
                        None, "right")
+    return pattern, prep, st, frame
+
+
+def test_fold_stop_gaps_open_by_the_printed_clearance_at_the_design_angle(bevelled_tube):
+    """The contact pairs across the bevelled valleys must start with the printed clearance: a
+    corner placed on the wrong side of its wall (a sign slip once made them start 2 mm apart,
+    through each other) shows here."""
+    from fabrication.stiffness.build import build
+    from mechanics.hinges.base import CONTACT_CLEARANCE_MM
+
+    pattern, prep, st, frame = bevelled_tube
+    assert prep.emb.checks["bevelled_creases"] == int((pattern.fold_angle_deg > 0).sum()) > 0
     built = build(prep, st, frame.long, True)
     clearance = np.array([c for *_, c in built.stops])
     assert len(clearance) > 100
@@ -208,6 +234,31 @@ def test_fold_stop_gaps_open_by_the_printed_clearance_at_the_design_angle(tmp_pa
     # pattern's own misfit (a few tenths of a millimetre)
     assert np.median(clearance) == pytest.approx(CONTACT_CLEARANCE_MM, abs=0.1)
     assert np.percentile(clearance, 10) > 0.0
+
+
+def test_a_print_with_fold_stops_is_stiffer_than_the_same_print_without(bevelled_tube):
+    """Both computed on CalculiX, the same mesh: under the 2 N·m flexion moment the bevelled
+    valleys on the compressed side close their 0.2 mm and bear, so the print turns less; under
+    the hand's weight none has closed yet, and the rotation is the linear model's share."""
+    from fabrication.stiffness.build import build
+    from fabrication.stiffness.model import assemble, solve_cases
+    from mechanics.fe.materials import AGILUS_POISSON, VERO_POISSON, Elastic
+
+    pattern, prep, st, frame = bevelled_tube
+    rigid = Elastic("VERO", 2000.0, VERO_POISSON, "test")
+    soft = Elastic("AGILUS", shore_a_to_young_mpa(30.0), AGILUS_POISSON, "test")
+    rot = {}
+    for stops in (False, True):
+        built = build(prep, st, frame.long, stops)
+        asm = assemble(built.model, rigid, soft, built.held, built.hand, built.ties, built.stops, built.fasteners)
+        assert asm.unilateral == stops
+        raw = solve_cases(asm, frame, {"flexion": 2.0}, 0.3 if stops else None, 1, 600.0, cases=("flexion",))
+        rot[stops] = raw["flexion"]
+    free, held = rot[False]["rotation_rad"][-1], rot[True]["rotation_rad"]
+    assert rot[True]["moment_nm"] == [0.3, 2.0]
+    assert held[0] == pytest.approx(0.15 * free, rel=1e-4)        # nothing bears yet
+    assert rot[True]["stops_bearing"] > 0 and rot[True]["stop_force_total_n"] > 0
+    assert held[-1] < 0.85 * free                                   # measured: 2.57° against 3.79°
 
 
 def test_the_tied_nodes_carry_exactly_the_load_through_the_fastener():

@@ -6,10 +6,13 @@ The closure as fastened: at each closure hole pair, the overlap panel's inner fa
 outer face of the panel under it over a ring of the hole's diameter plus ``FASTENER_RING_MM``
 (a Chicago screw or rivet clamps the two rigid layers; *EQUATION ties of the three translations).
 Fold stops (``fold_stops``): across every valley crease whose walls are bevelled to meet at the
-design angle, CalculiX gap elements (GAPUNI) join facing top corners of the two panels; each gap
-closes once the printed corners' clearance (their distance in the folded pose, bevel included) is
-used up, and then the walls bear in compression only.  Gap elements change state only in a
-geometrically nonlinear step, so a model with stops is solved with NLGEOM.
+design angle, facing top corners of the two panels form a contact pair; each closes once the
+printed corners' clearance (their distance in the folded pose, bevel included) is used up, and
+then the walls bear in compression only.  The contact is solved under small displacements by an
+active set of linear CalculiX solves (mechanics/fe/contact.py: CalculiX's own gap elements need a
+geometrically nonlinear step, which meets the membrane's buckling limit point before the test
+moment), at the hand's weight and at the test moment, since a stop that closes makes the
+response piecewise linear.
 
 Loads, as a wrist robot tests an orthosis (Seegmiller et al. 2016, J Rehabil Res Dev 53(6)):
 the forearm end held (the inner-face nodes within ``held_length_mm`` of the proximal end, all
@@ -18,8 +21,8 @@ translations fixed) and a pure moment on the hand end (the inner-face nodes with
 moment axes come from the arm: the long axis from the first to the last ellipse centre, the
 radial-ulnar axis from the distal ellipse's major axis (towards the thumb where the crop found
 one), and the dorsal-palmar axis across both; ``hand`` (right or left) decides which sense is
-flexion.  One model per load case, each ramped in ``INCREMENTS`` steps so that the rotation under
-the hand's weight is read off the same curve as the rotation under the test moment.
+flexion.  Without stops the model is linear: one solve per load case, the opposite sense its
+mirror, and the rotation under the hand's weight in proportion.
 """
 
 from __future__ import annotations
@@ -30,11 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from fabrication.stiffness.mesh import FlatMesh
-from mechanics.fe import ccx, deck
+from mechanics.fe import ccx, contact, deck
 from mechanics.fe.materials import Elastic
 
 FASTENER_RING_MM = 2.5     # the ring of a fastener's head/washer beyond the hole's edge
-INCREMENTS = 4             # load increments of a step (its first ends at a quarter of the test moment)
 STOP_PAIR_SPACING_MM = 1.5 # gap elements about this far apart along a valley crease
 
 CASES = ("flexion", "extension", "radial", "ulnar", "pronation", "supination")
@@ -152,6 +154,12 @@ class Assembled:
     held_nodes: int
     hand_nodes: int
     fasteners: int = 0      # node sets NFA1.. (overlap side of each fastener), their forces printed
+    stops: contact.Stops | None = None   # the fold stops' contact pairs (None or empty: a linear model)
+
+    @property
+    def unilateral(self) -> bool:
+        """Whether fold stops make the response depend on the load's sense and size."""
+        return self.stops is not None and len(self.stops) > 0
 
 
 def assemble(model: Model3D, rigid: Elastic, compliant: Elastic, held: np.ndarray, hand: np.ndarray,
@@ -176,14 +184,6 @@ def assemble(model: Model3D, rigid: Elastic, compliant: Elastic, held: np.ndarra
     crease_ids = np.flatnonzero(model.crease) + 1
     parts.append(deck.elset("ECREASE", crease_ids if len(crease_ids) else soft_ids[:1]))
     parts.append(_material_deck(rigid, compliant, {"ERIGID": rigid.name, "ESOFT": compliant.name}))
-    if stops:
-        first = len(e) + 1
-        conn = np.array([[a + 1, b + 1] for a, b, _, _ in stops], dtype=np.int64)
-        parts.append(deck.elements("GAPUNI", "EGAP", conn, first=first).replace("ELSET=EGAP", "ELSET=EGAP"))
-        # one *GAP per element: each has its own clearance and direction
-        for k, (_, _, d, c) in enumerate(stops):
-            parts.append(f"*ELSET,ELSET=G{k + 1}\n{first + k}\n*GAP,ELSET=G{k + 1}\n{c:.6g},{d[0]:.9g},{d[1]:.9g},"
-                         f"{d[2]:.9g},,{rigid.young_mpa * 1.0:.6g}\n")
     parts.append(deck.nset("NHELD", held + 1))
     parts.append(deck.nset("NHAND", hand + 1))
     parts.append(f"*NSET,NSET=NREF\n{ref}\n*NSET,NSET=NROT\n{rot}\n*NSET,NSET=NMESH,GENERATE\n1,{n},1\n")
@@ -197,17 +197,18 @@ def assemble(model: Model3D, rigid: Elastic, compliant: Elastic, held: np.ndarra
                 lines += ["2", f"{a + 1},{dof},1.,{b + 1},{dof},-1."]
         parts.append("\n".join(lines) + "\n")
     parts.append("*BOUNDARY\nNHELD,1,3\n")
-    return Assembled("".join(parts), ref, rot, len(stops), len(ties), len(held), len(hand), len(fasteners or []))
+    # a stop's node must carry no other constraint: its internal force is then the contact force
+    other = {int(n) for p in ties for n in p} | {int(n) for n in held} | {int(n) for n in hand}
+    pairs = contact.Stops.from_pairs(stops, other)
+    return Assembled("".join(parts), ref, rot, len(pairs), len(ties), len(held), len(hand), len(fasteners or []),
+                     pairs)
 
 
-def step_deck(asm: Assembled, moment_nmm: np.ndarray, nonlinear: bool) -> str:
-    """One load case: the moment (3,) N·mm on the hand's rigid body, ramped over INCREMENTS; the
-    rotation printed at every increment, element strains and stresses at the end."""
-    inc = 1.0 / INCREMENTS
-    head = (f"*STEP,NLGEOM,INC=100\n*STATIC,DIRECT\n{inc:.6g},1.0\n" if nonlinear else
-            "*STEP\n*STATIC\n")
+def step_deck(asm: Assembled, moment_nmm: np.ndarray) -> str:
+    """One linear load case: the moment (3,) N·mm on the hand's rigid body; the rotation, the
+    fasteners' forces, the displacements, crease strains and panel stresses printed."""
     loads = "".join(f"{asm.rot_node},{k + 1},{moment_nmm[k]:.9g}\n" for k in range(3) if abs(moment_nmm[k]) > 0)
-    return (asm.text + head + "*CLOAD\n" + loads
+    return ("*STEP\n*STATIC\n*CLOAD\n" + loads
             + "*NODE PRINT,NSET=NROT\nU\n"
             + "".join(f"*NODE PRINT,NSET=NFA{k + 1},TOTALS=ONLY,FREQUENCY=1000\nRF\n" for k in range(asm.fasteners))
             + "*NODE PRINT,NSET=NMESH,FREQUENCY=1000\nU\n"
@@ -232,17 +233,33 @@ def von_mises(s6: np.ndarray) -> np.ndarray:
     return np.sqrt(0.5 * ((sx - sy) ** 2 + (sy - sz) ** 2 + (sz - sx) ** 2) + 3.0 * (txy ** 2 + txz ** 2 + tyz ** 2))
 
 
-def solve_one(asm: Assembled, frame: LoadFrame, case: str, moment_nm: float, nonlinear: bool, timeout_s: float,
-              job: str | None = None) -> dict:
-    """One load case on one CalculiX process: the moment ramp (N·m) and the rotation about the
-    moment's axis (rad) at each increment, the peak crease strain (largest principal), the peak
-    panel von Mises stress (MPa), per-element strains and stresses and the displacements at the end."""
+def solve_one(asm: Assembled, frame: LoadFrame, case: str, moment_nm: float, probe_nm: float | None,
+              timeout_s: float, job: str | None = None) -> dict:
+    """One load case on one CalculiX process at a time: the moments solved (N·m) and the rotation
+    about the moment's axis (rad) under each, the peak crease strain (largest principal), the peak
+    panel von Mises stress (MPa), per-element strains and stresses and the displacements under
+    the test moment.  With fold stops (``asm.unilateral``) the contact is settled at ``probe_nm``
+    (the hand's weight) and at the test moment; without, one linear solve at the test moment."""
     axis = frame.moment_axis(case)
-    res = ccx.run(step_deck(asm, axis * moment_nm * 1000.0, nonlinear), job=job or case, threads=1,
-                  timeout_s=timeout_s, what=f"stiffness model, {case}")
-    blocks = res.last_per_time("displacements", "NROT")
-    times = np.array([b.time for b in blocks])
-    rot = np.array([float(b.rows[0, 1:4] @ axis) for b in blocks])
+    what = f"stiffness model, {case}"
+    ramp, rot, extra = [], [], {}
+    if asm.unilateral:
+        active, rounds, seconds = None, 0, 0.0
+        for m in ([probe_nm] if probe_nm is not None and 0 < probe_nm < moment_nm else []) + [moment_nm]:
+            st = contact.solve(asm.text, step_deck(asm, axis * m * 1000.0), asm.stops, asm.rot_node + 1,
+                               job=job or case, timeout_s=timeout_s, what=what, active=active)
+            active, rounds, seconds = st.active, rounds + st.rounds, seconds + st.result.seconds
+            ramp.append(m)
+            rot.append(float(st.result.find("displacements", "NROT").rows[0, 1:4] @ axis))
+        res = st.result
+        res.seconds = seconds
+        extra = {"stops_bearing": int(st.active.sum()), "stop_force_max_n": float(st.force_n.max(initial=0.0)),
+                 "stop_force_total_n": float(st.force_n.sum()), "contact_rounds": rounds}
+    else:
+        res = ccx.run(asm.text + step_deck(asm, axis * moment_nm * 1000.0), job=job or case, threads=1,
+                      timeout_s=timeout_s, what=what)
+        ramp.append(moment_nm)
+        rot.append(float(res.find("displacements", "NROT").rows[0, 1:4] @ axis))
     strain_block, stress_block = res.find("strains", "ECREASE"), res.find("stresses", "ERIGID")
     eps = principal_max(strain_block.rows[:, 2:8])
     vm = von_mises(stress_block.rows[:, 2:8])
@@ -255,23 +272,24 @@ def solve_one(asm: Assembled, frame: LoadFrame, case: str, moment_nm: float, non
     # the overlap side's nodal forces sum to the force the mate panel puts on it through the fastener
     fastener_n = np.array([res.find("total force", f"NFA{k + 1}").rows[0, :3] for k in range(asm.fasteners)]
                           ).reshape(-1, 3)
-    return {"fastener_force_n": fastener_n, "moment_nm": (times * moment_nm).tolist(), "rotation_rad": rot.tolist(),
+    return {"fastener_force_n": fastener_n, "moment_nm": ramp, "rotation_rad": rot,
             "displacement_mm": disp,
             "peak_crease_strain": float(eps.max(initial=0.0)), "max_panel_stress_mpa": float(vm.max(initial=0.0)),
-            "seconds": res.seconds, "increments": len(blocks),
+            "seconds": res.seconds, "increments": len(ramp),
             "element_strain": eps, "strain_elements": strain_block.rows[:, 0].astype(np.int64),
-            "panel_stress": vm, "stress_elements": stress_block.rows[:, 0].astype(np.int64)}
+            "panel_stress": vm, "stress_elements": stress_block.rows[:, 0].astype(np.int64), **extra}
 
 
 def solve_many(jobs: list[tuple], frame: LoadFrame, threads: int, timeout_s: float) -> dict:
     """Run load cases of one or more models, ``threads`` CalculiX processes at a time, the largest
-    models first.  jobs: [(key, asm, case, moment N·m, nonlinear)]; returns {key: {case: result}}."""
+    models first.  jobs: [(key, asm, case, moment N·m, probe N·m or None)] (the probe: the hand's
+    weight, solved too where fold stops make the response nonlinear); returns {key: {case: result}}."""
     order = sorted(range(len(jobs)), key=lambda k: -jobs[k][1].ref_node)
     out: dict = {}
 
     def run(k: int):
-        key, asm, case, m, nonlinear = jobs[k]
-        return key, case, solve_one(asm, frame, case, m, nonlinear, timeout_s, job=f"{key}_{case}")
+        key, asm, case, m, probe = jobs[k]
+        return key, case, solve_one(asm, frame, case, m, probe, timeout_s, job=f"{key}_{case}")
 
     with ThreadPoolExecutor(max_workers=max(1, int(threads))) as pool:
         for key, case, r in pool.map(run, order):
@@ -279,8 +297,8 @@ def solve_many(jobs: list[tuple], frame: LoadFrame, threads: int, timeout_s: flo
     return out
 
 
-def solve_cases(asm: Assembled, frame: LoadFrame, moments_nm: dict[str, float], nonlinear: bool, threads: int,
+def solve_cases(asm: Assembled, frame: LoadFrame, moments_nm: dict[str, float], probe_nm: float | None, threads: int,
                 timeout_s: float, cases: tuple[str, ...] = CASES) -> dict[str, dict]:
     """Every load case of one model (solve_one each, ``threads`` at a time)."""
-    jobs = [("model", asm, c, moments_nm[c], nonlinear) for c in cases]
+    jobs = [("model", asm, c, moments_nm[c], probe_nm) for c in cases]
     return solve_many(jobs, frame, threads, timeout_s)["model"]

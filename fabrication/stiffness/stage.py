@@ -6,9 +6,9 @@ prepare_print, with every candidate vent hole cut), builds the FE model of it fo
 stiffness per case, the wrist rotation under the hand's weight and under the test moments, the
 peak crease strain and panel stress under load, whether the target holds, the vent holes the
 fabrication stage is to cut and the frontier (the same design embodied with every other hinge
-kind, ``compare_hinges``).  The model is linear (no fold stop bears in the default geometry; with
-stops it is solved geometrically nonlinear), so flexion and extension, radial and ulnar
-deviation, pronation and supination are one solve each.
+kind, ``compare_hinges``).  Without fold stops the model is linear, so flexion and extension,
+radial and ulnar deviation, pronation and supination are one solve each; with stops (bevelled
+valleys) their contact is settled in every case, at the hand's weight and at the test moment.
 """
 
 from __future__ import annotations
@@ -115,13 +115,14 @@ def run_stiffness(fold_path, design_json, points, crop, fabrication: dict | None
     t_build = time.perf_counter() - t_build
     t_solve = time.perf_counter()
     moments = test_moments(st)
-    jobs = [(k, m["asm"], c, moments[c], m["nonlinear"]) for k, m in enumerate(models) for c in m["solve"]]
+    probe = float(st["hand_weight_moment_nm"])
+    jobs = [(k, m["asm"], c, moments[c], probe if m["unilateral"] else None)
+            for k, m in enumerate(models) for c in m["solve"]]
     solved = solve_many(jobs, frame, int(st["threads"]), float(st["timeout_s"]))
     t_solve = time.perf_counter() - t_solve
-    evals = [summarise(solved[k], m["nonlinear"], st, m["built"].constraint_zone) for k, m in enumerate(models)]
+    evals = [summarise(solved[k], m["unilateral"], st, m["built"].constraint_zone) for k, m in enumerate(models)]
     main, ev = models[0], evals[0]
-    prep, candidates, built, asm, nonlinear = main["prep"], main["candidates"], main["built"], main["asm"], \
-        main["nonlinear"]
+    prep, candidates, built, asm = main["prep"], main["candidates"], main["built"], main["asm"]
     raw, cases = ev["raw"], ev["cases"]
     tgt = st["target"]
     checks, hand_weight_rot = ev["checks"], ev["hand_weight_rotation_deg"]
@@ -144,7 +145,8 @@ def run_stiffness(fold_path, design_json, points, crop, fabrication: dict | None
         "hand_weight_rotation_deg": _sig(hand_weight_rot),
         "hand": st["hand"],
         "model": {
-            "analysis": "geometrically nonlinear (fold stops bear)" if nonlinear else "linear elastic",
+            "analysis": ("linear elastic, fold stops as unilateral contact (active set)" if asm.unilateral
+                         else "linear elastic"),
             "elements": int(len(built.model.wedges)), "element_type": "C3D15 (quadratic wedge)",
             "inverted_crease_elements_left_out": built.dropped_elements,
             "nodes": int(len(built.model.xyz)), "mesh_mm": st["mesh"],
@@ -159,10 +161,7 @@ def run_stiffness(fold_path, design_json, points, crop, fabrication: dict | None
             "axes": {"long": np.round(frame.long, 4).tolist(), "radial": np.round(frame.radial, 4).tolist(),
                      "dorsal": np.round(frame.dorsal, 4).tolist()},
         },
-        "fold_stops": {"modelled": bool(st["fold_stops"]), "gap_elements": len(built.stops),
-                       "note": ("the valley walls are bevelled to bear at the design angle only where the fold needs "
-                                "the bevel (mechanics/hinges/membrane.py); "
-                                f"{'none does in this design' if not built.stops else 'those bear here'}")},
+        "fold_stops": fold_stops_record(st, asm, raw),
         "ventilation": vents,
         "fasteners": fasteners,
         "panel_stress_zone": {"reach_mm": _sig(CONSTRAINT_ZONE_SHEETS * float(prep.emb.thickness_mm)),
@@ -206,7 +205,8 @@ def test_moments(st: dict) -> dict[str, float]:
 def model_of(opts, pattern, points, crop, vent_opts, st: dict, frame, rigid, compliant) -> dict:
     """The embodiment of the design under ``opts`` (crease widths, thumb hole, closure and every
     candidate vent, cut as the FE's outlines) and its FE model: {"prep", "candidates", "built",
-    "asm", "nonlinear", "solve": the load cases to run (the linear model's mirror pairs once)}."""
+    "asm", "unilateral" (fold stops bear), "solve": the load cases to run (without stops the
+    linear model's mirror pairs once)}."""
     from fabrication.stage import prepare_print
 
     prep0 = prepare_print(pattern, points, crop, opts)
@@ -216,9 +216,24 @@ def model_of(opts, pattern, points, crop, vent_opts, st: dict, frame, rigid, com
             else prep0)
     built = build(prep, st, frame.long, bool(st["fold_stops"]))
     asm = assemble(built.model, rigid, compliant, built.held, built.hand, built.ties, built.stops, built.fasteners)
-    nonlinear = bool(built.stops)
-    return {"prep": prep, "candidates": candidates, "built": built, "asm": asm, "nonlinear": nonlinear,
-            "solve": CASES if nonlinear else tuple(PAIRS)}
+    return {"prep": prep, "candidates": candidates, "built": built, "asm": asm, "unilateral": asm.unilateral,
+            "solve": CASES if asm.unilateral else tuple(PAIRS)}
+
+
+def fold_stops_record(st: dict, asm, raw: dict) -> dict:
+    """stiffness.json's ``fold_stops``: the contact pairs modelled and, per load case, how many
+    bear under the test moment and the largest and total force they carry (N)."""
+    n = len(asm.stops) if asm.stops is not None else 0
+    out = {"modelled": bool(st["fold_stops"]), "contact_pairs": n,
+           "note": ("the valley walls are bevelled to bear at the design angle only where the fold needs the "
+                    "bevel (mechanics/hinges/membrane.py); "
+                    + ("none does in this design" if not n else "their contact is solved in every load case"))}
+    if n:
+        out["cases"] = [{"name": c, "bearing": int(raw[c]["stops_bearing"]),
+                         "max_force_n": _sig(raw[c]["stop_force_max_n"]),
+                         "total_force_n": _sig(raw[c]["stop_force_total_n"]),
+                         "contact_rounds": int(raw[c]["contact_rounds"])} for c in CASES]
+    return out
 
 
 def panel_stress_outside(r: dict, zone: np.ndarray | None) -> float:
@@ -231,12 +246,12 @@ def panel_stress_outside(r: dict, zone: np.ndarray | None) -> float:
     return float(vm[keep].max(initial=0.0))
 
 
-def summarise(raw: dict, nonlinear: bool, st: dict, zone: np.ndarray | None = None) -> dict:
+def summarise(raw: dict, unilateral: bool, st: dict, zone: np.ndarray | None = None) -> dict:
     """The load cases' records (moment, rotation, stiffness, peak crease strain, panel stress
     outside the constraint zone and at it, the largest fastener force), the rotation under the
     hand's weight and the target's checks, from one model's results."""
     raw = dict(raw)
-    if not nonlinear:               # linear: the opposite sense is the same solve, mirrored
+    if not unilateral:              # linear: the opposite sense is the same solve, mirrored
         for a, b in PAIRS.items():
             raw[b] = raw[a]
     tgt = st["target"]

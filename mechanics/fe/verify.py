@@ -1,6 +1,6 @@
 """Closed-form verification of the FE engine (CalculiX) on decks this module writes.
 
-Four linear cases, each a function returning ``{"name", "fe", "closed_form", "rel_error",
+Five linear cases, each a function returning ``{"name", "fe", "closed_form", "rel_error",
 "seconds"}`` (``seconds``: the whole case, deck writing and engine run):
 
 * :func:`cantilever_strip` -- a VeroWhitePlus strip clamped at one end with a tip force
@@ -12,6 +12,8 @@ Four linear cases, each a function returning ``{"name", "fe", "closed_form", "re
   other edge; rotation against the plane-strain beam ``theta = M w / (E' I)``.
 * :func:`lap_joint_force` -- two strips tied over a patch as a closure fastener is; the summed
   forces of the tied nodes against the load that passes through them (equilibrium).
+* :func:`cantilever_on_stop` -- the strip of the first case landing on fold-stop contacts at its
+  tip (mechanics/fe/contact.py); the contact force against ``P - 3 E I c / L^3``.
 
 The meshes are structured 20-node hexahedra generated here in NumPy (the bodies are boxes and a
 tube).  :data:`CASES` lists the case functions; :func:`run_all` runs them all.
@@ -197,7 +199,44 @@ def lap_joint_force(force_n: float = 10.0, *, threads: int = 1) -> dict:
                  off_axis_n=float(np.linalg.norm(f[1:])))
 
 
-CASES = [cantilever_strip, tube_torsion, hinge_strip_fold, lap_joint_force]
+def cantilever_on_stop(length_mm: float = 60.0, width_mm: float = 10.0, thickness_mm: float = 2.0,
+                       force_n: float = 1.0, clearance_share: float = 0.5, *, n: tuple[int, int, int] = (30, 2, 2),
+                       threads: int = 1) -> dict:
+    """The fold stops' contact (mechanics/fe/contact.py) on a beam that lands on a support: the
+    strip of :func:`cantilever_strip`, its tip's bottom-edge nodes each over a fixed stop
+    ``clearance_share`` of the free Euler-Bernoulli tip deflection below, the force P on the tip's
+    other nodes.  Once the tip lands, the stops carry ``R = P - 3 E I c / L^3`` (the force that
+    the beam's own tip stiffness does not take at deflection c); the summed contact force against
+    that.  ``extra``: the rounds the active set took and the tip's deflection (it must be c)."""
+    from mechanics.fe import contact
+
+    t0 = time.perf_counter()
+    L, b, h = length_mm, width_mm, thickness_mm
+    xyz, conn, ijk = hex20_grid(n, lambda u, v, w: (u * L, v * b, w * h))
+    clamp = np.flatnonzero(ijk[:, 0] == 0) + 1
+    tip = np.flatnonzero(ijk[:, 0] == 2 * n[0])
+    on_stop = tip[ijk[tip, 2] == 0]
+    loaded = tip[ijk[tip, 2] != 0] + 1
+    k_closed = 3.0 * VERO.young_mpa * (b * h**3 / 12.0) / L**3
+    c = clearance_share * abs(force_n) / k_closed
+    anchors = len(xyz) + np.arange(len(on_stop))
+    xyz_all = np.vstack([xyz, xyz[on_stop] - [0.0, 0.0, c]])
+    stops = contact.Stops(on_stop.astype(np.int64), anchors.astype(np.int64), np.tile([0.0, 0.0, -1.0], (len(on_stop), 1)),
+                          np.full(len(on_stop), c))
+    model = ("*HEADING\ncantilever on a stop\n" + deck.nodes(xyz_all) + deck.elements("C3D20R", "STRIP", conn)
+             + deck.nset("CLAMP", clamp) + deck.nset("ANCHOR", anchors + 1) + VERO.deck()
+             + f"*SOLID SECTION,ELSET=STRIP,MATERIAL={VERO.name}\n*BOUNDARY\nCLAMP,1,3,0.\nANCHOR,1,3,0.\n")
+    step = ("*STEP\n*STATIC\n*CLOAD\n" + "".join(f"{i},3,{-force_n / len(loaded):.9g}\n" for i in loaded)
+            + "*END STEP\n")
+    settled = contact.solve(model, step, stops, len(xyz_all) + 1, job="stop", timeout_s=120.0,
+                            what="cantilever-on-stop verification", threads=threads)
+    tip_z = float(np.mean(settled.result.find("displacements", "NSTOPA").rows[:, 3]))
+    return _case("cantilever_on_stop", float(settled.force_n.sum()), force_n - k_closed * c, t0,
+                 engine_seconds=settled.result.seconds, unit="N", rounds=settled.rounds,
+                 tip_deflection_mm=-tip_z, clearance_mm=c, active=int(settled.active.sum()))
+
+
+CASES = [cantilever_strip, tube_torsion, hinge_strip_fold, lap_joint_force, cantilever_on_stop]
 
 
 def run_all(threads: int = 1) -> list[dict]:
