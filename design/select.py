@@ -23,6 +23,10 @@ printability (every design, from its largest fold angles and the hinge; :func:`c
     crease_width_needed_mm  widest crease any of its folds needs (never below fabrication.crease_width_mm)
     crease_margin           smallest margin over its creases at sweep.max_crease_width_mm (>= 0: printable)
     crease_utilisation      1 - crease_margin: the share of an allowable the most loaded crease uses there
+stiffness (the sweep.stiffness_candidates best-scored filtered designs; design/stiffness_estimate.py)
+    wrist_bending_deg       estimated rotation under the bending test moment, weakest axis across the arm
+    wrist_torsion_deg       estimated twist under the torsion test moment
+    wrist_rotation_deg      the larger of the two: the score metric
 
 The score is a weighted sum of metric / scale (lower is better), ranked with
 ties broken by design id: deterministic for identical inputs.
@@ -51,6 +55,7 @@ GEOMETRY_METRICS = ("twist_deg", "spike_excess", "spike_mm", "sharpest_corner_de
 SURFACE_METRICS = ("surface_distance_mm", "protrusion_share", "protrusion_max_mm", "surface_points")
 PAPER_METRICS = ("mean_length_violation_mm", "mean_developability_violation_deg")
 CREASE_METRICS = ("crease_width_needed_mm", "crease_margin", "crease_utilisation")
+STIFFNESS_METRICS = ("wrist_bending_deg", "wrist_torsion_deg", "wrist_rotation_deg")
 
 
 def _wrap(x: np.ndarray) -> np.ndarray:
@@ -434,7 +439,8 @@ def _design_record(row: pd.Series, terms: dict | None, score: float | None, rank
 RECORD_METRICS = (("mean_length_violation_mm", "max_length_violation_mm", "mean_developability_violation_deg",
                    "max_developability_violation_deg", "min_side_mm", "area_excess_mm2", "objective_mm4",
                    "converged", "n_evaluations") + GEOMETRY_METRICS
-                  + ("max_valley_fold_deg", "max_mountain_fold_deg") + CREASE_METRICS + SURFACE_METRICS)   # no timings
+                  + ("max_valley_fold_deg", "max_mountain_fold_deg") + CREASE_METRICS + SURFACE_METRICS
+                  + STIFFNESS_METRICS)   # no timings
 _UNITS = {"twist_deg": "°", "surface_distance_mm": " mm", "mean_length_violation_mm": " mm",
           "mean_developability_violation_deg": "°", "max_developability_violation_deg": "°"}
 
@@ -529,7 +535,8 @@ def realised_fit_ok(checked: dict, opts: SweepOptions) -> bool:
 
 def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
            realise: Callable[[int], dict] | None = None,
-           plan: Callable[[list[int]], None] | None = None) -> tuple[dict[str, Any], pd.DataFrame]:
+           plan: Callable[[list[int]], None] | None = None,
+           estimate: Callable[[list[int]], dict[int, dict]] | None = None) -> tuple[dict[str, Any], pd.DataFrame]:
     """Filter, score and pick; returns (selected.json dict, df with the selection columns).
 
     df: one row per evaluated design (paper, geometry, fold-angle and, for the
@@ -550,6 +557,9 @@ def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
     design.clearance_mm wins; the ones before it leave the filter.  None: no such check.
     plan: called once, before the first realise call, with the ids realise may be asked for, in
     the order it will be (so a caller can compute them ahead, in parallel: design.sweep_cli_gather).
+    estimate: design ids -> {id: STIFFNESS_METRICS} (design.stiffness_estimate.estimate_designs):
+    the sweep.stiffness_candidates best-scored filtered designs get it before the final ranking,
+    so that wrist_rotation_deg can enter the score; None, or a zero weight: no stiffness ranking.
     """
     df = with_crease_metrics(df, opts)
     paper = paper_filter_mask(df, opts)
@@ -571,11 +581,27 @@ def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
                                                 "ties broken by design id (docs/selection.md)",
                                      "metrics": opts.score}}
     realised, accepted_solution = None, None
+    for c in STIFFNESS_METRICS:
+        df[c] = np.nan
+    stiffness_ranked = 0
     if mask.any():
         cand = df[mask]
         scorer = Scorer(cand, opts)
         score = scorer.score()
         order = rank(score, scorer.ids)
+        k_est = int(opts.stiffness_candidates)
+        if estimate is not None and k_est > 0 and opts.score.get("wrist_rotation_deg", {}).get("weight", 0) > 0:
+            ids = [int(scorer.ids[p]) for p in order[:k_est]]
+            est = estimate(ids)
+            pos = {int(d): i for i, d in zip(df.index, df["design_id"].to_numpy(dtype=np.int64))}
+            for d, rec in est.items():
+                for c in STIFFNESS_METRICS:
+                    df.loc[pos[d], c] = float(rec[c])
+            stiffness_ranked = len(est)
+            cand = df[mask]
+            scorer = Scorer(cand, opts)
+            score = scorer.score()
+            order = rank(score, scorer.ids)
         if realise is not None:
             realised = {"checked": []}
             if plan is not None:
@@ -603,6 +629,13 @@ def select(df: pd.DataFrame, opts: SweepOptions, grid_counts: dict,
     counts = filter_counts(df, mask, opts.cuts, paper)
     counts["grid"] = grid_counts
     out["counts"] = counts
+    out["stiffness_ranking"] = {
+        "candidates": stiffness_ranked, "metric": "wrist_rotation_deg",
+        "model": ("rigid panels joined by elastic crease strips (mechanics/rbsm.py) on the designed folded form, "
+                  "calibrated on the CalculiX model (design/stiffness_estimate.py, docs/stiffness.md)"),
+        "note": (f"the {stiffness_ranked} best-scored printable designs were estimated; the others count as the "
+                 "worst of them" if stiffness_ranked else "not ranked by stiffness (sweep.stiffness_candidates 0, "
+                 "a zero weight, or no estimate)")}
     if realised is not None:
         out["realised_check"] = realised
     if not mask.any():

@@ -179,8 +179,19 @@ def run(args: argparse.Namespace) -> None:
         realiser.plan(ids)
         ahead.start()
 
+    def estimate(ids: list[int]) -> dict:
+        from design.stiffness_estimate import estimate_designs
+
+        t = time.perf_counter()
+        est = estimate_designs(ellipses, [grid.design(k) for k in ids], opts)
+        best = min(est.items(), key=lambda kv: (kv[1]["wrist_rotation_deg"], kv[0])) if est else None
+        log.info("stiffness estimate (reduced model) of the %d best-scored printable designs in %.2f s%s", len(est),
+                 time.perf_counter() - t, f"; stiffest: design {best[0]}, {best[1]['wrist_rotation_deg']:.1f} deg"
+                 if best else "")
+        return est
+
     try:
-        selected, df = select(df, opts, grid.counts(), realise=realiser, plan=plan)
+        selected, df = select(df, opts, grid.counts(), realise=realiser, plan=plan, estimate=estimate)
     finally:
         realiser.close()
     for c in selected.get("realised_check", {}).get("checked", []):

@@ -68,6 +68,22 @@ def hinge_options(fabrication: dict | None) -> dict[str, Any]:
     return out
 
 
+# the stiffness keys the sweep's reduced stiffness estimate reads (design/stiffness_estimate.py); only
+# the gather reads them, so a new target re-ranks without rerunning the shards
+STIFFNESS_KEYS = ("compliant_shore_a", "held_length_mm")
+STIFFNESS_TARGET_KEYS = ("bending_moment_nm", "torsion_moment_nm")
+
+
+def stiffness_options(stiffness: dict | None) -> dict[str, Any]:
+    """The part of a config's stiffness section the sweep's estimate reads (JSON-ready)."""
+    st = stiffness or {}
+    out: dict[str, Any] = {k: st[k] for k in STIFFNESS_KEYS if k in st}
+    tgt = {k: st["target"][k] for k in STIFFNESS_TARGET_KEYS if k in (st.get("target") or {})}
+    if tgt:
+        out["target"] = tgt
+    return out
+
+
 # the design keys of the fit (design.fit.FitOptions); only the gather reads them (its fit filter and
 # the realised check), so a new clearance re-selects without rerunning the shards
 FIT_KEYS = ("clearance_mm", "max_protrusion_mm")
@@ -122,9 +138,11 @@ class SweepOptions:
     runners_up: int = _SWEEP["runners_up"]
     surface_max_points: int = _SWEEP["surface_max_points"]
     max_crease_width_mm: float = float(_SWEEP["max_crease_width_mm"])
+    stiffness_candidates: int = int(_SWEEP["stiffness_candidates"])
     design: dict[str, Any] = field(default_factory=dict)   # extra DesignOptions keys (solver settings)
     fabrication: dict[str, Any] = field(default_factory=dict)   # hinge keys of the fabrication section (hinge_options)
     fit: dict[str, Any] = field(default_factory=dict)           # fit keys of the design section (fit_options)
+    stiffness: dict[str, Any] = field(default_factory=dict)     # keys of the stiffness section (stiffness_options)
 
     def __post_init__(self):
         # canonical grid order whatever the construction path: zeta and n ascending,
@@ -145,11 +163,11 @@ class SweepOptions:
 
         if not isinstance(d, dict):
             raise InputError(f"{key}: expected a mapping of sweep options, got {type(d).__name__}")
-        extra = {"tol_length_mm", "tol_developability_deg", "design", "fabrication", "fit"}
-        for name in ("design", "fit", "fabrication"):
+        extra = {"tol_length_mm", "tol_developability_deg", "design", "fabrication", "fit", "stiffness"}
+        for name in ("design", "fit", "fabrication", "stiffness"):
             if name in d and not isinstance(d[name], dict):
                 raise InputError(f"{key}.{name}: {d[name]!r} is not accepted; expected a mapping of the config's "
-                                 f"{'fabrication' if name == 'fabrication' else 'design'} keys")
+                                 f"{name if name in ('fabrication', 'stiffness') else 'design'} keys")
         checked = validate_section("sweep", {k: v for k, v in d.items() if k not in extra})
         tolerances = validate_section("design", {k: d[k] for k in ("tol_length_mm", "tol_developability_deg") if k in d})
         kw = typed(cls, {**checked, **{k: tolerances[k] for k in ("tol_length_mm", "tol_developability_deg")}})
@@ -164,6 +182,9 @@ class SweepOptions:
         if "fabrication" in d:
             validate_section("fabrication", d["fabrication"])
             kw["fabrication"] = hinge_options(d["fabrication"])
+        if "stiffness" in d:
+            validate_section("stiffness", d["stiffness"])
+            kw["stiffness"] = stiffness_options(d["stiffness"])
         opts = cls(**kw)
         opts._check(key)
         return opts

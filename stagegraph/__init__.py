@@ -118,12 +118,14 @@ def sweep_options_json(config: Mapping) -> str:
 
 
 def sweep_gather_options_json(config: Mapping) -> str:
-    """The gather's options: the shards' plus the fabrication keys the hinge model reads and the
-    design's fit keys (a change to them re-selects without rerunning the shards)."""
-    from design.sweep_grid import fit_options, hinge_options
+    """The gather's options: the shards' plus the fabrication keys the hinge model reads, the
+    design's fit keys and the stiffness keys of the reduced estimate (a change to them re-selects
+    without rerunning the shards)."""
+    from design.sweep_grid import fit_options, hinge_options, stiffness_options
 
     return compact_json({**json.loads(sweep_options_json(config)), "fabrication": hinge_options(config["fabrication"]),
-                         "fit": fit_options(config["design"])})
+                         "fit": fit_options(config["design"]),
+                         "stiffness": stiffness_options(config.get("stiffness"))})
 
 
 def sweep_shards(config: Mapping) -> int:

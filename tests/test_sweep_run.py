@@ -88,6 +88,37 @@ def test_shards_and_selection_are_deterministic(swept, tmp_path):
     assert (tmp_path / "designs.csv").read_bytes() == (swept["dir"] / "designs.csv").read_bytes()
 
 
+def _gather_again(swept, tmp_path, **options):
+    args = list(swept["gather"])
+    args[args.index("--selected") + 1] = str(tmp_path / "selected.json")
+    args[args.index("--designs") + 1] = str(tmp_path / "designs.csv")
+    args[args.index("--options") + 1] = json.dumps(OPTS | options)
+    assert main(args) == 0
+    return json.loads((tmp_path / "selected.json").read_text()), pd.read_csv(tmp_path / "designs.csv")
+
+
+def test_printable_designs_are_ranked_by_their_estimated_stiffness(swept, tmp_path):
+    """The gather estimates the wrist rotation of the best-scored printable designs with the
+    reduced model (design/stiffness_estimate.py) and scores it: weighted heavily, the winner is the
+    stiffest design that passes; with no candidates, nothing is estimated and the score is the old one."""
+    sel = json.loads((swept["dir"] / "selected.json").read_text())
+    df = pd.read_csv(swept["dir"] / "designs.csv")
+    est = df[df["wrist_rotation_deg"].notna()]
+    assert sel["stiffness_ranking"]["candidates"] == len(est) > 0
+    assert (est["wrist_bending_deg"] > 0).all() and (est["wrist_torsion_deg"] > 0).all()
+    assert (est["wrist_rotation_deg"] == est[["wrist_bending_deg", "wrist_torsion_deg"]].max(axis=1)).all()
+    assert sel["winner"]["metrics"]["wrist_rotation_deg"] > 0
+
+    heavy = {"score": {"wrist_rotation_deg": {"weight": 1000, "scale": 1}}}
+    sel_h, df_h = _gather_again(swept, tmp_path, **heavy)
+    passing = df_h[df_h["passes_filter"] & df_h["wrist_rotation_deg"].notna()]
+    assert sel_h["winner"]["metrics"]["wrist_rotation_deg"] == pytest.approx(passing["wrist_rotation_deg"].min())
+
+    sel_0, df_0 = _gather_again(swept, tmp_path, stiffness_candidates=0)
+    assert sel_0["stiffness_ranking"]["candidates"] == 0 and df_0["wrist_rotation_deg"].isna().all()
+    assert "wrist_rotation_deg" not in sel_0["winner"]["score_terms"]
+
+
 def test_gather_rejects_incomplete_or_foreign_shards(swept, tmp_path, capsys):
     args = list(swept["gather"])
     i = args.index("--shards-csv")

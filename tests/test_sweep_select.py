@@ -159,7 +159,10 @@ def test_select_ranks_by_the_documented_score_and_is_deterministic():
     sel, out = select(df, opts, {})
     mask = (df.mean_length_violation_mm <= 0.5) & (df.mean_developability_violation_deg <= 1.0)
     cand = df[mask].assign(crease_utilisation=lambda t: utilisation(t.max_valley_fold_deg, t.max_mountain_fold_deg))
-    brute = sum(s["weight"] * cand[m].to_numpy() / s["scale"] for m, s in opts.score.items() if s["weight"] > 0)
+    # no stiffness estimate here (no callback): wrist_rotation_deg has no values and is dropped, named
+    present = {m: s for m, s in opts.score.items() if s["weight"] > 0 and m in cand}
+    assert sel["dropped_metrics"] == ["wrist_rotation_deg"]
+    brute = sum(s["weight"] * cand[m].to_numpy() / s["scale"] for m, s in present.items())
     order = np.lexsort((cand.design_id.to_numpy(), np.round(brute, 9)))
     want = cand.design_id.to_numpy()[order[:4]].tolist()
     assert [sel["winner"]["design_id"]] + [r["design_id"] for r in sel["runners_up"]] == want
@@ -170,7 +173,7 @@ def test_select_ranks_by_the_documented_score_and_is_deterministic():
     assert out.loc[~mask, "rank"].isna().all() and out.loc[out.design_id == want[0], "rank"].item() == 1
     assert "winner" in sel["explanation"] and "runner-up" in sel["explanation"]
     # each weight halved and doubled
-    assert sel["stability"]["perturbations"] == 2 * sum(s["weight"] > 0 for s in opts.score.values())
+    assert sel["stability"]["perturbations"] == 2 * len(present)
     sel2, _ = select(df.sample(frac=1, random_state=1), opts, {})   # row order does not matter
     assert sel2["winner"] == sel["winner"] and sel2["runners_up"] == sel["runners_up"]
 
@@ -184,7 +187,7 @@ def test_ties_go_to_the_lowest_design_id_and_missing_metrics_are_dropped():
     sel, _ = select(df, SweepOptions(), {})
     assert sel["winner"]["design_id"] == 2
     assert [r["design_id"] for r in sel["runners_up"]] == [4, 5, 7, 8]
-    assert set(sel["dropped_metrics"]) == {"surface_distance_mm", "protrusion_share"}
+    assert set(sel["dropped_metrics"]) == {"surface_distance_mm", "protrusion_share", "wrist_rotation_deg"}
 
 
 def test_a_missing_value_counts_as_the_worst():

@@ -370,6 +370,10 @@ properties:
             $ref: "#/$defs/score_term"
             default: {weight: 1, scale: 0.1}
             description: "1 - the smallest crease margin at sweep.max_crease_width_mm: prefers designs with more reserve and narrower creases"
+          wrist_rotation_deg:
+            $ref: "#/$defs/score_term"
+            default: {weight: 1, scale: 1}
+            description: "the wrist's estimated rotation under the stiffness target's test moments, the larger of bending (weakest axis) and torsion, deg: the rigid-panel reduced model calibrated on the FE (design/stiffness_estimate.py, docs/stiffness.md), computed for the sweep.stiffness_candidates best-scored printable designs; the others count as the worst of them"
           mean_length_violation_mm:
             $ref: "#/$defs/score_term"
             default: {weight: 0, scale: 0.5}
@@ -378,6 +382,15 @@ properties:
             $ref: "#/$defs/score_term"
             default: {weight: 0, scale: 1}
             description: the paper's metric (already bounded by the filter)
+      stiffness_candidates:
+        type: integer
+        minimum: 0
+        maximum: 1000
+        default: 64
+        description: >
+          how many of the best-scored printable designs get the reduced stiffness estimate
+          (score metric wrist_rotation_deg) before the final ranking; 0 ranks without stiffness.
+          About 5 ms a design
       runners_up:
         type: integer
         minimum: 0
