@@ -119,6 +119,22 @@ def estimate_designs(ellipses, specs, opts) -> dict[int, dict[str, float]]:
     return out
 
 
+def estimate_from_vertices(vertices_mm: np.ndarray, spec: HingeSpec, stiffness: dict | None = None) -> dict[str, float]:
+    """STIFFNESS_METRICS of one design from its designed folded vertices (ζ, n, 3) mm (design.json's
+    ``vertices_mm``), under ``spec`` and the stiffness section (schema defaults for keys not given)."""
+    from mechanics.fe.materials import AGILUS_POISSON, shore_a_to_young_mpa
+    from pipeline.config import section_defaults
+
+    st = {**section_defaults("stiffness"), **(stiffness or {})}
+    tgt = {**section_defaults("stiffness")["target"], **(st.get("target") or {})}
+    r = calibrated(wrist_rotation_deg(np.asarray(vertices_mm, dtype=np.float64)[None], spec,
+                                      shore_a_to_young_mpa(float(st["compliant_shore_a"])), AGILUS_POISSON,
+                                      float(tgt["bending_moment_nm"]), float(tgt["torsion_moment_nm"]),
+                                      float(st["held_length_mm"])), spec.kind)
+    b, t = float(r["bending_deg"][0]), float(r["torsion_deg"][0])
+    return {"wrist_bending_deg": b, "wrist_torsion_deg": t, "wrist_rotation_deg": max(b, t)}
+
+
 def defaultdict_list(verts: dict[int, np.ndarray]) -> dict[tuple, list[int]]:
     """Design ids grouped by their vertex array's shape (one topology per group), ids ascending."""
     groups: dict[tuple, list[int]] = {}

@@ -139,9 +139,11 @@ def plot_top(records: list[dict], vertices: list[np.ndarray], cloud_mm: np.ndarr
         ax.set_axis_off()
         m = rec["metrics"]
         sd = m.get("surface_distance_mm")
+        wr = m.get("wrist_rotation_deg")
         ax.set_title(f"#{rec.get('rank', j + 1)}: design {rec['design_id']}\nζ = {rec['zeta']}, n = {rec['polygon_degree']}, "
                      f"w = ({rec['weights'][0]:g}, {rec['weights'][1]:g})\nS = {', '.join(f'{h:g}' for h in rec['heights_mm'])}\n"
                      f"score {rec.get('score', float('nan')):.3f}, twist {m.get('twist_deg', float('nan')):.1f}°"
-                     + (f", dist {sd:.1f} mm" if sd is not None else ""), fontsize=7)
+                     + (f", dist {sd:.1f} mm" if sd is not None else "")
+                     + (f"\nwrist ≈ {wr:.1f}° (estimate)" if wr is not None else ""), fontsize=7)
     _save(fig, path)
     plt.close(fig)

@@ -343,7 +343,7 @@ def stiffness_summary(record: dict | None) -> dict | None:
     if record is None:
         return None
     keys = ("engine", "engine_version", "target", "ok", "checks", "allowables", "cases", "hand_weight_rotation_deg",
-            "verdict", "frontier", "references", "panel_stress_zone")
+            "verdict", "frontier", "references", "panel_stress_zone", "sweep_estimate")
     out = {k: record[k] for k in keys if k in record}
     fa = record.get("fasteners") or {}
     out["fasteners"] = {k: v for k, v in fa.items() if k != "per_fastener"}

@@ -162,6 +162,11 @@ def stiffness_markdown(st: dict | None) -> list[str]:
                          f"{p['min_crease_margin']:.3f} | {p['crease_width_max_mm']:.1f} | "
                          f"{'passes' if p['fold_check_ok'] else 'FAILS'} | {'yes' if p['holds_the_wrist'] else 'no'} |")
         lines.append("")
+    se = st.get("sweep_estimate")
+    if se:
+        lines.append(f"- the sweep ranked designs by a reduced model's estimate: {se['bending_deg']:.1f}° in bending and "
+                     f"{se['torsion_deg']:.1f}° in torsion for this design, against the FE's {se['fe_bending_deg']:.1f}° "
+                     f"and {se['fe_torsion_deg']:.1f}° (docs/stiffness.md: its stated error, ±10 % and ±35 %)")
     for ref in st.get("references", []):
         lines.append(f"- for comparison: {ref}")
     fa = st.get("fasteners") or {}

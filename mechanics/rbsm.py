@@ -133,15 +133,13 @@ def wrist_compliance(vertices_mm: np.ndarray, faces: np.ndarray, edges: np.ndarr
     # held faces to the ground, the hand's faces to its rigid body (the last six dofs)
     dof = 6 * np.arange(F)[:, None] + np.arange(6)
     hb = 6 * F + np.arange(6)
-    for b in range(B):
-        hd = dof[held[b]].ravel()
-        K[b, hd, hd] += big
-        for fc in np.flatnonzero(hand[b]):
-            i = dof[fc]
-            K[b, i[:, None], i[None, :]] += big * np.eye(6)
-            K[b, hb[:, None], hb[None, :]] += big * np.eye(6)
-            K[b, i[:, None], hb[None, :]] -= big * np.eye(6)
-            K[b, hb[:, None], i[None, :]] -= big * np.eye(6)
+    bi, fi = np.nonzero(held)
+    rows = dof[fi]                                                            # (H, 6)
+    np.add.at(K, (bi[:, None], rows, rows), big)
+    bi, fi = np.nonzero(hand)
+    i6, h6 = dof[fi], np.broadcast_to(hb, (len(fi), 6))
+    for r, c, sign in ((i6, i6, 1.0), (h6, h6, 1.0), (i6, h6, -1.0), (h6, i6, -1.0)):
+        np.add.at(K, (bi[:, None], r, c), sign * big)
     # unit moments (N·mm) on the hand's rotation about two axes across the arm and the long axis
     e1 = np.cross(axis, np.where(np.abs(axis[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)

@@ -251,6 +251,12 @@ def test_e2e_ticket_says_whether_it_holds_the_wrist(e2e):
     assert "## Does it hold the wrist?" in md and "| flexion | 2 |" in md and "**No**" in md
     assert f"closure: {fa['count']} fastener(s) carry up to" in md
     assert (e2e / "figures" / "stiffness.png").stat().st_size > 10_000
+    # the sweep's reduced estimate of this design beside the FE (docs/stiffness.md: calibrated on ζ = 5
+    # and 6 designs; this one has ζ = 7, outside that set, so the bound is wider than the stated error)
+    se = st["sweep_estimate"]
+    assert se["fe_bending_deg"] == worst and se["fe_torsion_deg"] == cases["pronation"]["rotation_deg"]
+    assert abs(se["bending_error"]) < 0.25 and abs(se["torsion_error"]) < 0.5, se
+    assert "the sweep ranked designs by a reduced model's estimate" in md
 
 
 @pytest.mark.slow

@@ -181,6 +181,7 @@ def run_stiffness(fold_path, design_json, points, crop, fabrication: dict | None
         log.info("stiffness: the same design with the %s hinge: flexion %.1f°, %s", v.hinge,
                  record["frontier"][-1]["flexion_deg"],
                  "holds the wrist" if record["frontier"][-1]["holds_the_wrist"] else "does not hold the wrist")
+    record["sweep_estimate"] = sweep_estimate(design_json, opts, st, cases)
     record["verdict"] = verdict(record)
     out_json = Path(out_json)
     write_json(out_json, record)
@@ -218,6 +219,28 @@ def model_of(opts, pattern, points, crop, vent_opts, st: dict, frame, rigid, com
     asm = assemble(built.model, rigid, compliant, built.held, built.hand, built.ties, built.stops, built.fasteners)
     return {"prep": prep, "candidates": candidates, "built": built, "asm": asm, "unilateral": asm.unilateral,
             "solve": CASES if asm.unilateral else tuple(PAIRS)}
+
+
+def sweep_estimate(design_json, opts, st: dict, cases: list[dict]) -> dict | None:
+    """The sweep's reduced stiffness estimate (design/stiffness_estimate.py) of this design, beside
+    the FE's figures: every run checks the estimate the sweep ranked with.  None without the
+    design's vertices."""
+    from design.stiffness_estimate import estimate_from_vertices
+    from pipeline.io import read_json
+
+    try:
+        verts = np.asarray(read_json(design_json)["vertices_mm"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError, OSError):
+        return None
+    est = estimate_from_vertices(verts, opts.hinge_spec(), st)
+    by = {c["name"]: c for c in cases}
+    fe_b = max(by[c]["rotation_deg"] for c in BENDING)
+    fe_t = max(by[c]["rotation_deg"] for c in ("pronation", "supination"))
+    return {"model": "rigid panels and elastic crease strips (mechanics/rbsm.py), calibrated (docs/stiffness.md)",
+            "bending_deg": _sig(est["wrist_bending_deg"]), "torsion_deg": _sig(est["wrist_torsion_deg"]),
+            "fe_bending_deg": _sig(fe_b), "fe_torsion_deg": _sig(fe_t),
+            "bending_error": _sig(est["wrist_bending_deg"] / fe_b - 1.0) if fe_b > 0 else None,
+            "torsion_error": _sig(est["wrist_torsion_deg"] / fe_t - 1.0) if fe_t > 0 else None}
 
 
 def fold_stops_record(st: dict, asm, raw: dict) -> dict:
