@@ -55,17 +55,32 @@ def wrist_rotation_deg(vertices_mm: np.ndarray, spec: HingeSpec, young_mpa: floa
             "bending_min_deg": np.degrees(c["bending_min"] * bending_moment_nm * 1e3)}
 
 
-# FE / reduced-model rotation per hinge kind: the reduced model's rigid panels, lumped strips and
-# centroid ties miss what the FE resolves (the membrane under the panels, the fasteners' rings, the
-# grooves' corners); calibrated on the FE of the bundled arm's designs (docs/stiffness.md)
-# (bending, torsion): geometric means over the validation designs
-FE_OVER_REDUCED = {"membrane": (1.402, 1.544), "full": (0.728, 1.024)}
+# FE / reduced-model rotation per hinge kind, (bending, torsion), each a + b (L - 30 mm) in the length L
+# (mm) of the last band, the one the hand's rigid region grips.  The reduced model's rigid panels,
+# lumped strips and centroid ties miss what the FE resolves (the membrane under the panels, the
+# fasteners' rings, the grooves' corners: a); and the FE grips a long last band's panels over their last
+# held_length_mm only, the rest of each panel twisting and bending as a 2 mm plate (b).  Least squares
+# over the FE of five designs of the bundled arm (docs/stiffness.md: the fit and its error).
+FE_OVER_REDUCED = {"membrane": ((1.3244, 0.00147), (1.1650, 0.00777)),
+                   "full": ((0.6941, 0.00064), (0.7714, 0.00519))}
+CALIBRATION_BAND_MM = 30.0
 
 
-def calibrated(raw: dict[str, np.ndarray], hinge: str) -> dict[str, np.ndarray]:
-    """The reduced model's rotations scaled by FE_OVER_REDUCED for ``hinge`` (1 for a kind not calibrated)."""
-    fb, ft = FE_OVER_REDUCED.get(hinge, (1.0, 1.0))
-    return {k: v * (ft if k.startswith("torsion") else fb) for k, v in raw.items()}
+def calibrated(raw: dict[str, np.ndarray], hinge: str, last_band: np.ndarray) -> dict[str, np.ndarray]:
+    """The reduced model's rotations (B,) scaled by FE_OVER_REDUCED for ``hinge`` at the designs'
+    last band lengths (B,) mm (1 for a kind not calibrated)."""
+    (ab, bb), (at, bt) = FE_OVER_REDUCED.get(hinge, ((1.0, 0.0), (1.0, 0.0)))
+    dl = np.asarray(last_band, dtype=np.float64) - CALIBRATION_BAND_MM
+    return {k: v * ((at + bt * dl) if k.startswith("torsion") else (ab + bb * dl)) for k, v in raw.items()}
+
+
+def last_band_mm(vertices_mm: np.ndarray) -> np.ndarray:
+    """(B,) mm: the last band's length along the arm (first to last ring centroid), of (B, ζ, n, 3)."""
+    P = np.asarray(vertices_mm, dtype=np.float64)
+    c = P.mean(axis=2)                                   # (B, ζ, 3) ring centroids
+    axis = c[:, -1] - c[:, 0]
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    return np.einsum("bi,bi->b", c[:, -1] - c[:, -2], axis)
 
 
 def designed_vertices(ellipses, specs, opts) -> dict[int, np.ndarray]:
@@ -112,7 +127,8 @@ def estimate_designs(ellipses, specs, opts) -> dict[int, dict[str, float]]:
     for ids in by_shape.values():
         P = np.stack([verts[k] for k in ids])
         r = calibrated(wrist_rotation_deg(P, spec, young, AGILUS_POISSON, float(tgt["bending_moment_nm"]),
-                                          float(tgt["torsion_moment_nm"]), float(st["held_length_mm"])), spec.kind)
+                                          float(tgt["torsion_moment_nm"]), float(st["held_length_mm"])), spec.kind,
+                       last_band_mm(P))
         for j, k in enumerate(ids):
             b, t = float(r["bending_deg"][j]), float(r["torsion_deg"][j])
             out[k] = {"wrist_bending_deg": b, "wrist_torsion_deg": t, "wrist_rotation_deg": max(b, t)}
@@ -127,10 +143,10 @@ def estimate_from_vertices(vertices_mm: np.ndarray, spec: HingeSpec, stiffness: 
 
     st = {**section_defaults("stiffness"), **(stiffness or {})}
     tgt = {**section_defaults("stiffness")["target"], **(st.get("target") or {})}
-    r = calibrated(wrist_rotation_deg(np.asarray(vertices_mm, dtype=np.float64)[None], spec,
-                                      shore_a_to_young_mpa(float(st["compliant_shore_a"])), AGILUS_POISSON,
+    P = np.asarray(vertices_mm, dtype=np.float64)[None]
+    r = calibrated(wrist_rotation_deg(P, spec, shore_a_to_young_mpa(float(st["compliant_shore_a"])), AGILUS_POISSON,
                                       float(tgt["bending_moment_nm"]), float(tgt["torsion_moment_nm"]),
-                                      float(st["held_length_mm"])), spec.kind)
+                                      float(st["held_length_mm"])), spec.kind, last_band_mm(P))
     b, t = float(r["bending_deg"][0]), float(r["torsion_deg"][0])
     return {"wrist_bending_deg": b, "wrist_torsion_deg": t, "wrist_rotation_deg": max(b, t)}
 

@@ -166,7 +166,7 @@ def stiffness_markdown(st: dict | None) -> list[str]:
     if se:
         lines.append(f"- the sweep ranked designs by a reduced model's estimate: {se['bending_deg']:.1f}° in bending and "
                      f"{se['torsion_deg']:.1f}° in torsion for this design, against the FE's {se['fe_bending_deg']:.1f}° "
-                     f"and {se['fe_torsion_deg']:.1f}° (docs/stiffness.md: its stated error, ±10 % and ±35 %)")
+                     f"and {se['fe_torsion_deg']:.1f}° (docs/stiffness.md: its calibration and error)")
     for ref in st.get("references", []):
         lines.append(f"- for comparison: {ref}")
     fa = st.get("fasteners") or {}

@@ -255,7 +255,7 @@ def test_e2e_ticket_says_whether_it_holds_the_wrist(e2e):
     # and 6 designs; this one has ζ = 7, outside that set, so the bound is wider than the stated error)
     se = st["sweep_estimate"]
     assert se["fe_bending_deg"] == worst and se["fe_torsion_deg"] == cases["pronation"]["rotation_deg"]
-    assert abs(se["bending_error"]) < 0.25 and abs(se["torsion_error"]) < 0.5, se
+    assert abs(se["bending_error"]) < 0.15 and abs(se["torsion_error"]) < 0.3, se
     assert "the sweep ranked designs by a reduced model's estimate" in md
 
 

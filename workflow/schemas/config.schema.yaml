@@ -390,7 +390,7 @@ properties:
         description: >
           how many of the best-scored printable designs get the reduced stiffness estimate
           (score metric wrist_rotation_deg) before the final ranking; 0 ranks without stiffness.
-          About 17 ms a design
+          About 5 ms a design
       runners_up:
         type: integer
         minimum: 0
